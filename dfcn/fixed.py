@@ -1,0 +1,293 @@
+"""The set of uniform fixed points and the two Poisson ratios (Secs. 3, 5.1).
+
+The fixed set
+-------------
+A horizontally and vertically uniform state is a zero of the right-hand side
+of Eq. discretemaster.  For every anisotropy ``A >= 0`` and principal-axis
+angle ``alpha``
+
+    P_n = exp(A cos(theta_n - alpha))                                   (F)
+
+is such a zero, for every orientation of the star.  Proof: write
+``a_n = A cos(theta_n - alpha)``.  Because neighbouring star vectors are
+``pi/3`` apart, ``a_{n+1} + a_{n-1} = 2 cos(pi/3) a_n = a_n``, so
+``P_{n+1} P_{n-1} = P_n``, ``P_n P_{n+2} = P_{n+1}`` and
+``P_n P_{n-2} = P_{n-1}``; the fusion terms then cancel the linear ones
+exactly.  The paper's lines are special cases: the horizontal line
+``(p, p, 1, 1/p, 1/p, 1)`` is ``A = 2 ln p / sqrt(3)``, ``alpha = 0`` and the
+vertical line ``(p^2, p, 1/p, 1/p^2, 1/p, p)`` is ``A = 2 ln p``,
+``alpha = 0``.  Opposite directions satisfy ``P_n P_{n+3} = 1``, the relation
+the paper assumed for the vertical star.
+
+Because splitting and fusion conserve momentum, ``sum_n v_n R_n = 0``
+identically: only four of the six uniform equations are independent, so the
+fixed set is generically two-dimensional.  (F) is a two-parameter family; the
+tests search numerically for positive zeros off it and find none.
+
+``alpha`` is the direction of the largest chain density.  For the symmetric
+stars ``alpha = 0`` gives ``sigma_xz = 0``; for a rotated star the unsheared
+fixed point of a given anisotropy has a slightly different ``alpha``, found
+here by root finding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.special import exprel
+
+from ._checks import real_scalar
+from .star import Star, Stress, as_star, boltzmann, stress
+
+__all__ = ["FixedPoint", "fixed_point", "poisson_ratios", "fixed_set_tangent"]
+
+
+@dataclass(frozen=True)
+class FixedPoint:
+    """A uniform fixed point ``P_n = exp(A cos(theta_n - alpha))``.
+
+    Attributes
+    ----------
+    star : Star
+    P : ndarray, shape (6,)
+        Chain densities.
+    anisotropy : float
+        ``A >= 0``.
+    tilt : float
+        ``alpha`` (radians): direction of the largest density, measured like
+        ``theta`` from the downward vertical toward +x.
+    p : float
+        ``P[1]``, the paper's parameter of the fixed line.
+    stress : Stress
+        ``(sigma_zz, sigma_xx, sigma_xz)`` of the fixed point.
+    """
+
+    star: Star
+    P: np.ndarray
+    anisotropy: float
+    tilt: float
+    p: float
+    stress: Stress
+
+    @property
+    def log_P(self):
+        """``A cos(theta_n - alpha)``, accurate even where P under/overflows."""
+        return self.anisotropy * np.cos(self.star.theta - self.tilt)
+
+    @property
+    def residual(self):
+        """Right-hand side of Eq. discretemaster at the fixed point."""
+        return boltzmann(self.P)
+
+
+def _family(star, A, alpha):
+    """Densities (F) and their logs; exact symmetric values where known."""
+    logP = A * np.cos(star.theta - alpha)
+    return np.exp(logP), logP
+
+
+def _shear_function(star, A, alpha):
+    """sigma_xz / ... : sum_n sin(2 theta_n) exp(A cos(theta_n - alpha))."""
+    s2 = np.sin(2 * star.theta)
+    c = np.cos(star.theta - alpha)
+    # Subtract the largest exponent: the sign is all that matters here.
+    e = A * c
+    return np.sum(s2 * np.exp(e - e.max()))
+
+
+@lru_cache(maxsize=4096)
+def _unsheared_tilt(star, A):
+    """Tilt alpha(A) of the fixed point with sigma_xz = 0.
+
+    For the symmetric stars it is exactly 0.  For a rotated star
+    (-pi/6 < phi < 0) the root lies in [phi, phi + pi/6]: at alpha = phi the
+    dominant direction theta_0 = phi shears one way, at the bisector
+    phi + pi/6 of theta_0 and theta_1 the pair shears the other way.
+    The shear function is even in A, so the same alpha serves A and -A.
+    """
+    A = abs(A)
+    if star.symmetric or A == 0.0:
+        return 0.0
+    lo, hi = star.phi, star.phi + np.pi / 6
+    if A < 1e-6:
+        # sigma_xz ~ (3 A^2 / 4) sin(2 alpha) + O(A^4): root -> 0.
+        return 0.0
+    f = lambda al: _shear_function(star, A, al)  # noqa: E731
+    flo, fhi = f(lo), f(hi)
+    if flo == 0.0:
+        return lo
+    if fhi == 0.0:
+        return hi
+    if np.sign(flo) == np.sign(fhi):  # pragma: no cover - guarded by theory
+        raise RuntimeError("no unsheared fixed point bracketed; please report")
+    return brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps,
+                  maxiter=200)
+
+
+def _anisotropy_for_p(star, p):
+    """Signed A with P1 = p on the unsheared family (A < 0 for p < 1)."""
+    lp = np.log(p)
+    if lp == 0.0:
+        return 0.0
+    if star.symmetric:
+        return lp / star.vz[1]
+    target = abs(lp)
+    g = lambda A: A * np.cos(star.theta[1] - _unsheared_tilt(star, A)) - target  # noqa: E731
+    # theta_1 - alpha lies in [pi/6, pi/3]: cos in [1/2, sqrt(3)/2].
+    lo, hi = target / np.cos(np.pi / 6) * (1 - 1e-12), 2 * target * (1 + 1e-12)
+    A = brentq(g, lo, hi, xtol=1e-300, rtol=4 * np.finfo(float).eps,
+               maxiter=200)
+    return np.copysign(A, lp)
+
+
+def fixed_point(star, p=None, *, anisotropy=None, tilt=None):
+    """A uniform fixed point of Eq. discretemaster.
+
+    Parameters
+    ----------
+    star : Star or str or float
+        The star (or anything :class:`Star` accepts).
+    p : float, optional
+        The paper's parameter: ``P1 = p > 0`` on the unsheared
+        (``sigma_xz = 0``) fixed line.  Horizontal star:
+        ``(p, p, 1, 1/p, 1/p, 1)``; vertical: ``(p^2, p, 1/p, 1/p^2, 1/p, p)``
+        (Sec. 3 and Sec. 5.1).  ``p < 1`` gives the same line with upward
+        chains dominant.
+    anisotropy : float, optional
+        ``A >= 0`` of the general family (F).  Give either ``p`` or
+        ``anisotropy``.
+    tilt : float, optional
+        ``alpha`` (radians) of the family (F); only with ``anisotropy``.
+        When omitted, the tilt that makes ``sigma_xz = 0`` (0 for the
+        symmetric stars).
+
+    Returns
+    -------
+    FixedPoint
+
+    Examples
+    --------
+    >>> fp = fixed_point("horizontal", 3.0)
+    >>> fp.P.round(6)
+    array([3.      , 3.      , 1.      , 0.333333, 0.333333, 1.      ])
+    """
+    star = as_star(star)
+    if p is not None:
+        if anisotropy is not None or tilt is not None:
+            raise ValueError("give either p, or anisotropy (and optionally "
+                             "tilt), not both")
+        p = real_scalar("p", p, low=0.0, low_open=True,
+                        allowed="> 0 (P1 at the fixed point)")
+        A_signed = _anisotropy_for_p(star, p)
+        alpha = _unsheared_tilt(star, A_signed)
+        A, alpha = (A_signed, alpha) if A_signed >= 0 else (-A_signed, alpha + np.pi)
+    else:
+        if anisotropy is None:
+            raise ValueError("fixed_point needs p (> 0) or anisotropy (>= 0)")
+        A = real_scalar("anisotropy", anisotropy, low=0.0)
+        if tilt is None:
+            alpha = _unsheared_tilt(star, A)
+        else:
+            alpha = real_scalar("tilt", tilt)
+    P, logP = _family(star, A, alpha)
+    if np.max(np.abs(logP)) > 700.0:
+        raise ValueError("the fixed point's densities must stay within "
+                         "e^-700 .. e^700: need |ln p| <= 700 (anisotropy "
+                         f"A <= ~700); got A = {A!r}")
+    if p is not None and star.symmetric:
+        # Exact values of the paper's parametrisation.
+        P = _exact_symmetric(star, p)
+    return FixedPoint(star=star, P=P, anisotropy=float(A), tilt=float(alpha),
+                      p=float(P[1]), stress=stress(star, P))
+
+
+def _exact_symmetric(star, p):
+    if star.is_horizontal:
+        return np.array([p, p, 1.0, 1 / p, 1 / p, 1.0])
+    return np.array([p * p, p, 1 / p, 1 / (p * p), 1 / p, p])
+
+
+def fixed_set_tangent(fp):
+    """Tangent ``dP/dA`` of the unsheared fixed line at ``fp``.
+
+    ``dP_n/dA = P_n (c_n + A s_n alpha'(A))`` with ``c_n = cos(theta_n -
+    alpha)``, ``s_n = sin(theta_n - alpha)``; ``alpha'`` vanishes for the
+    symmetric stars.  Together with ``P_n s_n`` (rotation of the tilt) it
+    spans the null space of the Jacobian at the fixed point.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+    """
+    star = fp.star
+    c = np.cos(star.theta - fp.tilt)
+    s = np.sin(star.theta - fp.tilt)
+    return fp.P * (c + _a_alpha_prime(fp) * s)
+
+
+def _a_alpha_prime(fp):
+    """``A * alpha'(A)`` on the unsheared line (finite at ``A = 0``).
+
+    From ``f(alpha(A), A) = 0`` with ``f = sum_n sin(2 theta_n) P_n``:
+    ``alpha' = -f_A / f_alpha``; ``f_A / A`` and ``f_alpha / A^2`` are finite
+    because the sums of odd harmonics over the star vanish.
+    """
+    star = fp.star
+    A = fp.anisotropy
+    if star.symmetric or A == 0.0:
+        return 0.0
+    c = np.cos(star.theta - fp.tilt)
+    s = np.sin(star.theta - fp.tilt)
+    e = exprel(A * c)
+    s2 = np.sin(2 * star.theta)
+    return -np.sum(s2 * c * c * e) / np.sum(s2 * s * c * e)
+
+
+def poisson_ratios(star, p=None, *, anisotropy=None):
+    """The two Poisson ratios of an unsheared fixed point (Sec. 3, Sec. 5.1).
+
+    Parameters
+    ----------
+    star : Star or str or float
+    p : float, optional
+        ``P1`` on the unsheared fixed line (see :func:`fixed_point`).
+    anisotropy : float, optional
+        Alternatively the anisotropy ``A >= 0``.
+
+    Returns
+    -------
+    nu1, nu2 : float
+        ``nu1 = sigma_xx / sigma_zz`` at the fixed point (scaling all chain
+        intensities) and ``nu2 = d sigma_xx / d sigma_zz`` along the fixed
+        line (changing the chain densities), computed by differentiating the
+        fixed set analytically.  Horizontal star:
+        ``nu1 = (4 + p + 1/p) / (3 (p + 1/p))``, ``nu2 = 1/3``; vertical:
+        ``nu1 = 3 r1 / (2 r2 + r1)``, ``nu2 = 3 / (1 + 4 r1)`` with
+        ``r_n = p^n + p^-n``.  At the isotropic point both tend to 1 and 1/3.
+    """
+    fp = fixed_point(star, p) if anisotropy is None else fixed_point(
+        star, anisotropy=anisotropy)
+    star = fp.star
+    sig = fp.stress
+    nu1 = float(sig.sigma_xx / sig.sigma_zz)
+    t = _tangent_over_A(fp)
+    nu2 = float(np.dot(star.vx ** 2, t) / np.dot(star.vz ** 2, t))
+    return nu1, nu2
+
+
+def _tangent_over_A(fp):
+    """``(dP/dA)/A`` along the unsheared line, up to terms that contract to 0.
+
+    Contracted with a second-harmonic weight (``vz^2``, ``vx^2``, ``vx vz``)
+    the A-independent parts of ``P_n c_n`` and ``P_n s_n`` give zero, so
+    ``P_n c_n / A`` may be replaced by ``c_n^2 exprel(A c_n)`` and
+    ``P_n s_n / A`` by ``s_n c_n exprel(A c_n)``, both finite at ``A = 0``.
+    """
+    star = fp.star
+    c = np.cos(star.theta - fp.tilt)
+    s = np.sin(star.theta - fp.tilt)
+    e = exprel(fp.anisotropy * c)
+    return c * c * e + _a_alpha_prime(fp) * s * c * e

@@ -1,0 +1,270 @@
+"""The 6-fold star, the discrete Boltzmann equation and the stress tensor.
+
+Conventions (Socolar, Schaeffer & Claudin, Sec. 2.3)
+----------------------------------------------------
+Lengths are in units of the splitting length lambda and densities in units
+where the fusion constant mu = 1 (Sec. 2.2).  The angle ``theta`` of a
+direction is measured from the downward vertical ``+z`` toward ``+x``, so the
+unit vector of direction ``n`` is ``(v_x, v_z) = (sin theta_n, cos theta_n)``.
+Depth ``z`` increases downward from the top surface ``z = 0``.
+
+The star directions are ``theta_n = n pi/3 + phi``:
+
+* ``"horizontal"``: ``phi = -pi/6``, i.e. ``theta_n = (n - 1/2) pi/3``; P1
+  points down-right, P2 horizontally right, P3 up-right (Fig. stars(a)).
+* ``"vertical"``: ``phi = 0``; P0 points straight down (Fig. stars(b)).
+* a float ``phi`` in ``[-pi/6, 0]``: any orientation in between.  Every other
+  angle is equivalent to one of these up to relabelling and the reflection
+  ``x -> -x``.
+
+The equation (Eq. discretemaster) for the densities ``P_n`` is
+
+    v_n . grad P_n = -P_n + P_{n+1} + P_{n-1}
+                     + P_{n+1} P_{n-1} - P_n P_{n+2} - P_n P_{n-2},
+
+indices modulo 6, and is the same for every orientation of the star.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ._checks import real_scalar
+
+__all__ = ["Star", "boltzmann", "boltzmann_jacobian", "stress", "Stress",
+           "as_star"]
+
+_PHI = {"horizontal": -np.pi / 6, "vertical": 0.0}
+_TINY = 1e-14
+
+
+class Star:
+    """The six chain directions of the 6-fold star.
+
+    Parameters
+    ----------
+    orientation : {"horizontal", "vertical"} or float
+        The named orientations of the paper, or the rotation ``phi`` (radians,
+        in ``[-pi/6, 0]``) of ``theta_n = n pi/3 + phi``.
+
+    Attributes
+    ----------
+    phi : float
+        Rotation angle; ``-pi/6`` is horizontal and ``0`` vertical.
+    name : str
+        ``"horizontal"``, ``"vertical"`` or ``"phi=<value>"``.
+    theta : ndarray, shape (6,)
+        Direction angles from the downward vertical toward +x.
+    vz, vx : ndarray, shape (6,)
+        Components of the unit vectors (``cos theta``, ``sin theta``); exact
+        zeros for horizontal directions.
+    top, bottom, lateral : tuple of int
+        Indices of the directions entering the slab at ``z = 0`` (``vz > 0``),
+        entering at the bottom (``vz < 0``) and horizontal (``vz = 0``).
+    symmetric : bool
+        Whether the star is symmetric under ``x -> -x`` (horizontal and
+        vertical orientations).
+    """
+
+    __slots__ = ("phi", "name", "theta", "vz", "vx", "top", "bottom",
+                 "lateral", "symmetric", "mirror")
+
+    def __init__(self, orientation="horizontal"):
+        if isinstance(orientation, Star):
+            orientation = orientation.phi
+        if isinstance(orientation, str):
+            key = orientation.strip().lower()
+            if key not in _PHI:
+                raise ValueError(
+                    "orientation must be 'horizontal', 'vertical' or an angle "
+                    f"phi in [-pi/6, 0] radians; got {orientation!r}")
+            phi = _PHI[key]
+        else:
+            phi = real_scalar("orientation", orientation,
+                              low=-np.pi / 6 - 1e-12, high=1e-12,
+                              allowed="an angle phi in [-pi/6, 0] radians "
+                                      "(or 'horizontal' / 'vertical')")
+            if abs(phi + np.pi / 6) < 1e-12:
+                phi = _PHI["horizontal"]
+            elif abs(phi) < 1e-12:
+                phi = 0.0
+        if phi == _PHI["horizontal"]:
+            name = "horizontal"
+        elif phi == 0.0:
+            name = "vertical"
+        else:
+            name = f"phi={phi:.12g}"
+        theta = np.arange(6) * np.pi / 3 + phi
+        vz = np.cos(theta)
+        vx = np.sin(theta)
+        vz[np.abs(vz) < _TINY] = 0.0
+        vx[np.abs(vx) < _TINY] = 0.0
+        for arr in (theta, vz, vx):
+            arr.flags.writeable = False
+        object.__setattr__(self, "phi", float(phi))
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "theta", theta)
+        object.__setattr__(self, "vz", vz)
+        object.__setattr__(self, "vx", vx)
+        object.__setattr__(self, "top", tuple(int(i) for i in np.flatnonzero(vz > 0)))
+        object.__setattr__(self, "bottom", tuple(int(i) for i in np.flatnonzero(vz < 0)))
+        object.__setattr__(self, "lateral", tuple(int(i) for i in np.flatnonzero(vz == 0)))
+        object.__setattr__(self, "symmetric", name in ("horizontal", "vertical"))
+        # Index map of the reflection x -> -x (theta -> -theta) for symmetric
+        # stars: mirror[n] is the direction that n is mapped onto.
+        if name == "horizontal":
+            mirror = tuple((1 - n) % 6 for n in range(6))
+        elif name == "vertical":
+            mirror = tuple((-n) % 6 for n in range(6))
+        else:
+            mirror = None
+        object.__setattr__(self, "mirror", mirror)
+
+    def __setattr__(self, key, value):
+        raise AttributeError("Star is immutable")
+
+    def __eq__(self, other):
+        return isinstance(other, Star) and other.phi == self.phi
+
+    def __hash__(self):
+        return hash(("Star", self.phi))
+
+    def __repr__(self):
+        if self.name in ("horizontal", "vertical"):
+            return f"Star({self.name!r})"
+        return f"Star({self.phi!r})"
+
+    @property
+    def is_horizontal(self):
+        """True for the paper's horizontal orientation (phi = -pi/6)."""
+        return self.name == "horizontal"
+
+    @property
+    def is_vertical(self):
+        """True for the paper's vertical orientation (phi = 0)."""
+        return self.name == "vertical"
+
+    def entering(self, face):
+        """Indices of the directions entering at ``face`` ("top"/"bottom")."""
+        if face == "top":
+            return self.top
+        if face == "bottom":
+            return self.bottom
+        raise ValueError(f"face must be 'top' or 'bottom'; got {face!r}")
+
+
+def as_star(star):
+    """Return ``star`` as a :class:`Star` (accepts names and angles too)."""
+    return star if isinstance(star, Star) else Star(star)
+
+
+def _shifts(P):
+    """P_{n+1}, P_{n-1}, P_{n+2}, P_{n-2} along the direction axis (axis 0)."""
+    return (np.roll(P, -1, axis=0), np.roll(P, 1, axis=0),
+            np.roll(P, -2, axis=0), np.roll(P, 2, axis=0))
+
+
+def boltzmann(P, *, fusion=True):
+    """Right-hand side of the discrete Boltzmann equation (Eq. discretemaster).
+
+    Parameters
+    ----------
+    P : array_like, shape (6, ...)
+        Chain densities, direction axis first.
+    fusion : bool, default True
+        Include the quadratic fusion terms.  ``False`` gives the linear theory
+        (splitting only) of Sec. 3, whose failure the paper demonstrates.
+
+    Returns
+    -------
+    ndarray, shape (6, ...)
+        ``-P_n + P_{n+1} + P_{n-1} + P_{n+1} P_{n-1} - P_n (P_{n+2} + P_{n-2})``
+        which equals ``v_n . grad P_n``.
+
+    Notes
+    -----
+    The same expression holds for every orientation of the star: only the
+    left-hand side ``v_n . grad`` depends on it.  Splitting and fusion conserve
+    momentum, so ``sum_n v_n R_n(P) = 0`` identically (force balance).
+    """
+    P = np.asarray(P, dtype=float)
+    if P.shape[:1] != (6,):
+        raise ValueError(f"P must have the direction axis (length 6) first; "
+                         f"got shape {P.shape}")
+    p1, m1, p2, m2 = _shifts(P)
+    R = p1 + m1 - P
+    if fusion:
+        R = R + p1 * m1 - P * (p2 + m2)
+    return R
+
+
+def boltzmann_jacobian(P, *, fusion=True):
+    """Jacobian ``dR_n/dP_m`` of :func:`boltzmann`.
+
+    Parameters
+    ----------
+    P : array_like, shape (6, ...)
+        Chain densities, direction axis first.
+    fusion : bool, default True
+        As in :func:`boltzmann`.
+
+    Returns
+    -------
+    ndarray, shape (6, 6, ...)
+        ``J[n, m] = dR_n / dP_m``.
+    """
+    P = np.asarray(P, dtype=float)
+    if P.shape[:1] != (6,):
+        raise ValueError(f"P must have the direction axis (length 6) first; "
+                         f"got shape {P.shape}")
+    J = np.zeros((6, 6) + P.shape[1:])
+    n = np.arange(6)
+    J[n, n] = -1.0
+    J[n, (n + 1) % 6] += 1.0
+    J[n, (n - 1) % 6] += 1.0
+    if fusion:
+        p1, m1, p2, m2 = _shifts(P)
+        J[n, n] -= p2 + m2
+        J[n, (n + 1) % 6] += m1
+        J[n, (n - 1) % 6] += p1
+        J[n, (n + 2) % 6] -= P
+        J[n, (n - 2) % 6] -= P
+    return J
+
+
+class Stress(NamedTuple):
+    """Stress components (Eq. stresstensor with f = 1)."""
+
+    sigma_zz: np.ndarray
+    sigma_xx: np.ndarray
+    sigma_xz: np.ndarray
+
+
+def stress(star, P):
+    """Stress tensor of the chain densities (Eq. stresstensor, Eq. hhsigma).
+
+    Parameters
+    ----------
+    star : Star or str or float
+        The star (or anything :class:`Star` accepts).
+    P : array_like, shape (6, ...)
+        Chain densities, direction axis first.
+
+    Returns
+    -------
+    Stress
+        ``(sigma_zz, sigma_xx, sigma_xz) = sum_n (vz^2, vx^2, vx vz)_n P_n``,
+        each of shape ``P.shape[1:]``.  For the horizontal star with
+        ``P0 = P1``, ``P2 = P5``, ``P3 = P4`` this is Eq. hhsigma:
+        ``sigma_zz = 3/2 (P1 + P3)``, ``sigma_xx = 2 P2 + (P1 + P3)/2``.
+    """
+    star = as_star(star)
+    P = np.asarray(P, dtype=float)
+    if P.shape[:1] != (6,):
+        raise ValueError(f"P must have the direction axis (length 6) first; "
+                         f"got shape {P.shape}")
+    w = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
+    out = np.tensordot(w, P, axes=(1, 0))
+    return Stress(out[0], out[1], out[2])
