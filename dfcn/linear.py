@@ -1,0 +1,87 @@
+"""Linearisation about a uniform fixed point, in Fourier space (Sec. 4).
+
+Perturbations ``p_n(x, z) = P_n - P_n^0`` of a fixed point obey, to first
+order, ``vz_n d_z p_n + vx_n d_x p_n = sum_m J_nm p_m`` with ``J`` the
+Jacobian of Eq. discretemaster at the fixed point.  A Fourier mode
+``p_n = Q_n(q, z) exp(i q x)`` then satisfies (Eq. linearh)
+
+    C dQ/dz = (J - i q S) Q,        C = diag(vz),  S = diag(vx).
+
+Directions with ``vz = 0`` (the horizontal ones of the horizontal star)
+carry no z-derivative: their rows are algebraic and are eliminated
+generically (Schur complement), leaving ``dQ_r/dz = M(q) Q_r`` for the
+``k`` non-horizontal components.  The eliminated rows have diagonal
+``J_ll - i q vx_l`` with ``Re J_ll = -1 - P_{l+2} - P_{l-2} < 0``, so the
+elimination never divides by zero.  For stars without horizontal
+directions nothing is eliminated and ``M = C^{-1} (J - i q S)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .star import boltzmann_jacobian
+
+__all__ = ["FourierOperator", "fourier_operator"]
+
+
+@dataclass(frozen=True)
+class FourierOperator:
+    """The reduced linear operator ``M(q)`` of Eq. linearh and its lift.
+
+    Attributes
+    ----------
+    q : ndarray, shape (nq,)
+        Wavenumbers.
+    M : ndarray, shape (nq, k, k), complex
+        ``dQ_r/dz = M Q_r`` for the non-horizontal components ``Q_r``.
+    lift : ndarray, shape (nq, 6, k), complex
+        Maps ``Q_r`` to all six components ``Q = lift @ Q_r`` (identity on
+        the non-horizontal rows, the solved algebraic rows elsewhere).
+    active : ndarray of int, shape (k,)
+        Indices of the non-horizontal directions, in increasing order.
+    J : ndarray, shape (6, 6)
+        Jacobian of Eq. discretemaster at the fixed point.
+    """
+
+    q: np.ndarray
+    M: np.ndarray
+    lift: np.ndarray
+    active: np.ndarray
+    J: np.ndarray
+
+
+def fourier_operator(fp, q):
+    """Build ``M(q)`` of Eq. linearh at the fixed point ``fp``.
+
+    Parameters
+    ----------
+    fp : FixedPoint
+        The fixed point (any point of the fixed set, any star orientation).
+    q : array_like
+        Wavenumbers (any real values).
+
+    Returns
+    -------
+    FourierOperator
+    """
+    star = fp.star
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    J = boltzmann_jacobian(fp.P)
+    active = np.flatnonzero(star.vz != 0)
+    lateral = np.flatnonzero(star.vz == 0)
+    A = J[None, :, :] - 1j * q[:, None, None] * np.diag(star.vx)[None, :, :]
+    Arr = A[:, active][:, :, active]
+    cinv = (1.0 / star.vz[active])[None, :, None]
+    lift = np.zeros((q.size, 6, active.size), dtype=complex)
+    lift[:, active, np.arange(active.size)] = 1.0
+    if lateral.size:
+        All = A[:, lateral][:, :, lateral]
+        Alr = A[:, lateral][:, :, active]
+        Arl = A[:, active][:, :, lateral]
+        X = -np.linalg.solve(All, Alr)          # Q_l = X Q_r
+        Arr = Arr + Arl @ X
+        lift[:, lateral, :] = X
+    return FourierOperator(q=q, M=cinv * Arr, lift=lift, active=active, J=J)

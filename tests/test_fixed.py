@@ -1,0 +1,156 @@
+"""The fixed set (Sec. 3, Sec. 5.1) and the two Poisson ratios."""
+
+import mpmath as mp
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from dfcn import Star, boltzmann, fixed_point, fixed_set_tangent, poisson_ratios, stress
+
+P_GRID = np.geomspace(1.0, 1e3, 25)
+
+
+def _scaled_residual(P):
+    return np.abs(boltzmann(P)).max() / max(1.0, P.max() * P.max())
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
+def test_paper_lines(orientation):
+    for p in np.concatenate([P_GRID, 1 / P_GRID]):
+        fp = fixed_point(orientation, p)
+        if orientation == "horizontal":
+            expect = [p, p, 1, 1 / p, 1 / p, 1]
+        else:
+            expect = [p * p, p, 1 / p, 1 / p ** 2, 1 / p, p]
+        assert np.allclose(fp.P, expect, rtol=1e-15, atol=0)
+        assert fp.p == p
+        assert _scaled_residual(fp.P) < 1e-15
+        assert fp.stress.sigma_xz == pytest.approx(0, abs=1e-15 * fp.P.max())
+        # Same point from the general family.
+        g = fixed_point(orientation, anisotropy=fp.anisotropy, tilt=fp.tilt)
+        assert np.allclose(g.P, fp.P, rtol=1e-12)
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical", -0.3, -0.07])
+def test_general_family_is_a_zero(orientation):
+    rng = np.random.default_rng(7)
+    for A, alpha in zip(rng.uniform(0, 8, 40), rng.uniform(-np.pi, np.pi, 40)):
+        fp = fixed_point(orientation, anisotropy=A, tilt=alpha)
+        assert _scaled_residual(fp.P) < 4e-15
+
+
+def test_family_is_an_exact_zero_in_high_precision():
+    """The proof in dfcn.fixed, checked at 50 digits for an arbitrary star."""
+    mp.mp.dps = 50
+    try:
+        for phi, A, alpha in [(-0.3, 2.5, 0.7), (-mp.pi / 6, 5, -1.2), (0, 0.3, 3)]:
+            th = [n * mp.pi / 3 + phi for n in range(6)]
+            P = [mp.e ** (A * mp.cos(t - alpha)) for t in th]
+            for n in range(6):
+                r = (-P[n] + P[(n + 1) % 6] + P[n - 1] + P[(n + 1) % 6] * P[n - 1]
+                     - P[n] * (P[(n + 2) % 6] + P[n - 2]))
+                assert abs(r) < mp.mpf(10) ** -45 * max(P) ** 2
+    finally:
+        mp.mp.dps = 15
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical", -0.3])
+def test_no_other_positive_fixed_points(orientation):
+    """Numerical search: random positive starts converge onto the family (F).
+
+    A state is in the family iff its logs satisfy a_{n+1} + a_{n-1} = a_n.
+    """
+    rng = np.random.default_rng(11)
+    found = 0
+    for _ in range(60):
+        x0 = rng.uniform(-3, 3, 6)
+        sol = least_squares(lambda a: boltzmann(np.exp(a)) / np.exp(a), x0,
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        if np.max(np.abs(sol.fun)) > 1e-10:
+            continue  # did not converge to a zero
+        found += 1
+        a = sol.x
+        assert np.max(np.abs(np.roll(a, -1) + np.roll(a, 1) - a)) < 1e-7
+    assert found > 30
+
+
+@pytest.mark.parametrize("orientation", [-0.3, -0.1, -0.5])
+def test_rotated_star_unsheared_line(orientation):
+    for p in [1.0 + 1e-8, 1.01, 2.0, 10.0, 1e3, 0.2]:
+        fp = fixed_point(orientation, p)
+        assert fp.P[1] == pytest.approx(p, rel=1e-13)
+        assert abs(fp.stress.sigma_xz) < 1e-13 * fp.stress.sigma_zz
+        assert _scaled_residual(fp.P) < 1e-14
+
+
+def test_unsheared_tilt_for_given_anisotropy():
+    fp = fixed_point(-0.3, anisotropy=3.0)
+    assert abs(fp.stress.sigma_xz) < 1e-14 * fp.stress.sigma_zz
+    assert fixed_point("vertical", anisotropy=3.0).tilt == 0.0
+    sheared = fixed_point(-0.3, anisotropy=3.0, tilt=0.0)
+    assert abs(sheared.stress.sigma_xz) > 1e-3
+
+
+def _nu_horizontal(p):
+    return (4 + p + 1 / p) / (3 * (p + 1 / p)), 1 / 3
+
+
+def _nu_vertical(p):
+    r1, r2 = p + 1 / p, p * p + 1 / (p * p)
+    return 3 * r1 / (2 * r2 + r1), 3 / (1 + 4 * r1)
+
+
+@pytest.mark.parametrize("orientation,formula", [("horizontal", _nu_horizontal),
+                                                 ("vertical", _nu_vertical)])
+def test_poisson_ratios_match_the_paper(orientation, formula):
+    for p in np.concatenate([P_GRID, [1 + 1e-9, 1 + 1e-5]]):
+        nu1, nu2 = poisson_ratios(orientation, p)
+        e1, e2 = formula(p)
+        assert nu1 == pytest.approx(e1, rel=2e-14)
+        assert nu2 == pytest.approx(e2, rel=2e-13)
+
+
+def test_poisson_ratio_limits():
+    for o in ("horizontal", "vertical", -0.3):
+        nu1, nu2 = poisson_ratios(o, 1.0)
+        assert nu1 == pytest.approx(1.0, rel=1e-14)
+        assert nu2 == pytest.approx(1 / 3, rel=1e-14)
+    assert poisson_ratios("horizontal", 1e6)[0] == pytest.approx(1 / 3, rel=1e-5)
+    assert poisson_ratios("vertical", 1e6)[1] < 1e-6
+
+
+def test_nu2_of_rotated_star_by_finite_differences():
+    """nu2 = d sigma_xx / d sigma_zz along the unsheared line, independently."""
+    st = Star(-0.3)
+    for p in [1.5, 4.0, 50.0]:
+        h = 1e-5 * p
+        s_hi = fixed_point(st, p + h).stress
+        s_lo = fixed_point(st, p - h).stress
+        fd = (s_hi.sigma_xx - s_lo.sigma_xx) / (s_hi.sigma_zz - s_lo.sigma_zz)
+        assert poisson_ratios(st, p)[1] == pytest.approx(fd, rel=1e-7)
+
+
+def test_tangent_is_in_the_null_space():
+    from dfcn import boltzmann_jacobian
+    for o in ("horizontal", "vertical", -0.3):
+        fp = fixed_point(o, 2.5)
+        J = boltzmann_jacobian(fp.P)
+        t = fixed_set_tangent(fp)
+        assert np.abs(J @ t).max() < 1e-13 * np.abs(J).max() * np.abs(t).max()
+        st = fp.star
+        for v in (fp.P * st.vz, fp.P * st.vx):
+            assert np.abs(J @ v).max() < 1e-13 * np.abs(J).max() * np.abs(v).max()
+        # Moving along the tangent keeps sigma_xz = 0 to first order.
+        assert abs(stress(st, t).sigma_xz) < 1e-12 * stress(st, t).sigma_zz
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(p=0.0), "p"), (dict(p=-1.0), "p"), (dict(p=np.nan), "p"),
+    (dict(p=np.inf), "p"), (dict(p="3"), "p"), (dict(p=1e305), "e\\^"),
+    (dict(anisotropy=-1.0), "anisotropy"), (dict(anisotropy=np.nan), "anisotropy"),
+    (dict(anisotropy=1.0, tilt=np.inf), "tilt"), (dict(p=2.0, anisotropy=1.0), "either"),
+    ({}, "needs"),
+])
+def test_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fixed_point("horizontal", **kwargs)

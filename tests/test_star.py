@@ -1,0 +1,151 @@
+"""The 6-fold star, Eq. discretemaster, its Jacobian and Eq. stresstensor."""
+
+import numpy as np
+import pytest
+
+import dfcn
+from dfcn import Star, boltzmann, boltzmann_jacobian, stress
+
+ORIENTATIONS = ["horizontal", "vertical", -0.3, -0.05]
+SQ3 = np.sqrt(3.0)
+
+
+def test_named_orientations_follow_the_paper():
+    h = Star("horizontal")
+    assert np.allclose(h.theta, (np.arange(6) - 0.5) * np.pi / 3)
+    # P1 points down-right, P2 right, P3 up-right (Fig. stars(a)).
+    assert np.allclose([h.vx[1], h.vz[1]], [0.5, SQ3 / 2])
+    assert h.vx[2] == 1.0 and h.vz[2] == 0.0
+    assert np.allclose([h.vx[3], h.vz[3]], [0.5, -SQ3 / 2])
+    assert (h.top, h.bottom, h.lateral) == ((0, 1), (3, 4), (2, 5))
+    v = Star("vertical")
+    assert v.vz[0] == 1.0 and v.vx[0] == 0.0 and v.vz[3] == -1.0
+    assert (v.top, v.bottom, v.lateral) == ((0, 1, 5), (2, 3, 4), ())
+
+
+@pytest.mark.parametrize("phi", [-np.pi / 6, -0.3, -0.1, 0.0])
+def test_float_orientation(phi):
+    s = Star(phi)
+    assert np.allclose(s.theta, np.arange(6) * np.pi / 3 + phi)
+    assert np.allclose(s.vx ** 2 + s.vz ** 2, 1.0)
+    assert len(s.top) + len(s.bottom) + len(s.lateral) == 6
+    assert all(s.vz[i] > 0 for i in s.top) and all(s.vz[i] < 0 for i in s.bottom)
+
+
+def test_float_endpoints_are_the_named_stars():
+    assert Star(-np.pi / 6) == Star("horizontal")
+    assert Star(0.0) == Star("vertical")
+    assert hash(Star(-np.pi / 6)) == hash(Star("horizontal"))
+    assert Star(-0.3).lateral == () and not Star(-0.3).symmetric
+
+
+def test_mirror_maps_theta_to_minus_theta():
+    for name in ("horizontal", "vertical"):
+        s = Star(name)
+        m = np.array(s.mirror)
+        assert np.allclose(np.exp(1j * s.theta[m]), np.exp(-1j * s.theta))
+
+
+@pytest.mark.parametrize("bad", ["diagonal", 0.2, -1.0, np.nan, np.inf, None, True])
+def test_bad_orientation(bad):
+    with pytest.raises(ValueError, match="orientation"):
+        Star(bad)
+
+
+def test_star_is_immutable():
+    s = Star("vertical")
+    with pytest.raises(AttributeError):
+        s.phi = 1.0
+    with pytest.raises(ValueError):
+        s.vz[0] = 2.0
+
+
+def test_boltzmann_matches_eq_hmaster():
+    rng = np.random.default_rng(1)
+    P = rng.uniform(0.1, 3.0, size=6)
+    R = boltzmann(P)
+    P0, P1, P2, P3, P4, P5 = P
+    assert np.isclose(R[1], -P1 + P2 + P0 + (P0 * P2 - P1 * P3 - P1 * P5))
+    assert np.isclose(R[2], -P2 + P3 + P1 + (P1 * P3 - P2 * P4 - P2 * P0))
+    assert np.isclose(R[3], -P3 + P2 + P4 + (P2 * P4 - P3 * P5 - P3 * P1))
+    assert np.allclose(boltzmann(P, fusion=False), -P + np.roll(P, 1) + np.roll(P, -1))
+
+
+def test_symmetric_reduction_gives_eqs_h1_to_h3():
+    # P0 = P1, P5 = P2, P4 = P3 (Sec. 3).
+    P1, P2, P3 = 1.7, 0.4, 2.2
+    R = boltzmann(np.array([P1, P1, P2, P3, P3, P2]))
+    assert np.isclose(R[1], P2 - P1 * P3)
+    assert np.isclose(-R[3], -(P2 - P1 * P3))
+    assert np.isclose(R[2], P1 + P3 - P2 + P1 * P3 - P2 * (P1 + P3))
+
+
+@pytest.mark.parametrize("orientation", ORIENTATIONS)
+def test_force_balance_identity(orientation):
+    """sum_n v_n R_n(P) = 0 for every P: splitting and fusion conserve momentum."""
+    s = Star(orientation)
+    P = np.random.default_rng(2).uniform(0, 10, size=(6, 50))
+    for fusion in (True, False):
+        R = boltzmann(P, fusion=fusion)
+        scale = np.abs(P).max() ** 2
+        assert np.abs(s.vz @ R).max() < 1e-13 * scale
+        assert np.abs(s.vx @ R).max() < 1e-13 * scale
+
+
+def test_jacobian_matches_finite_differences():
+    # R is quadratic, so central differences are exact up to rounding.
+    P = np.random.default_rng(3).uniform(0.1, 5, size=6)
+    h = 1e-3
+    for fusion in (True, False):
+        J = boltzmann_jacobian(P, fusion=fusion)
+        fd = np.empty((6, 6))
+        for m in range(6):
+            e = np.zeros(6)
+            e[m] = h
+            fd[:, m] = (boltzmann(P + e, fusion=fusion)
+                        - boltzmann(P - e, fusion=fusion)) / (2 * h)
+        assert np.allclose(J, fd, rtol=0, atol=1e-11)
+
+
+def test_jacobian_batched():
+    P = np.random.default_rng(4).uniform(0.1, 5, size=(6, 3, 2))
+    J = boltzmann_jacobian(P)
+    assert J.shape == (6, 6, 3, 2)
+    assert np.allclose(J[:, :, 1, 0], boltzmann_jacobian(P[:, 1, 0]))
+
+
+def test_stress_eq_hhsigma():
+    P1, P2, P3 = 2.0, 0.7, 0.3
+    s = stress("horizontal", [P1, P1, P2, P3, P3, P2])
+    assert np.isclose(s.sigma_zz, 1.5 * (P1 + P3))
+    assert np.isclose(s.sigma_xx, 2 * P2 + 0.5 * (P1 + P3))
+    assert abs(s.sigma_xz) < 1e-15
+    szz, sxx, sxz = s  # unpacks as a tuple
+    assert szz == s.sigma_zz
+
+
+@pytest.mark.parametrize("orientation", ORIENTATIONS)
+def test_stress_is_the_sum_of_dyads(orientation):
+    st = Star(orientation)
+    P = np.random.default_rng(5).uniform(0, 2, size=(6, 4))
+    s = stress(st, P)
+    for k in range(4):
+        sig = sum(P[n, k] * np.outer([st.vz[n], st.vx[n]], [st.vz[n], st.vx[n]])
+                  for n in range(6))
+        assert np.allclose([s.sigma_zz[k], s.sigma_xx[k], s.sigma_xz[k]],
+                           [sig[0, 0], sig[1, 1], sig[0, 1]])
+    # Trace = total density (unit vectors).
+    assert np.allclose(s.sigma_zz + s.sigma_xx, P.sum(axis=0))
+
+
+@pytest.mark.parametrize("func", [boltzmann, boltzmann_jacobian,
+                                  lambda P: stress("vertical", P)])
+def test_direction_axis_must_come_first(func):
+    with pytest.raises(ValueError, match="direction axis"):
+        func(np.ones((5, 6)))
+
+
+def test_public_api_is_exported():
+    for name in ("Star", "boltzmann", "boltzmann_jacobian", "stress",
+                 "fixed_point", "poisson_ratios"):
+        assert name in dfcn.__all__
