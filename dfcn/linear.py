@@ -72,16 +72,18 @@ def fourier_operator(fp, q):
     J = boltzmann_jacobian(fp.P)
     active = np.flatnonzero(star.vz != 0)
     lateral = np.flatnonzero(star.vz == 0)
-    A = J[None, :, :] - 1j * q[:, None, None] * np.diag(star.vx)[None, :, :]
-    Arr = A[:, active][:, :, active]
+    k = active.size
+    iq = 1j * q[:, None, None]
+    # S is diagonal: only the diagonal blocks depend on q.
+    Arr = J[np.ix_(active, active)] - iq * np.diag(star.vx[active])
     cinv = (1.0 / star.vz[active])[None, :, None]
-    lift = np.zeros((q.size, 6, active.size), dtype=complex)
-    lift[:, active, np.arange(active.size)] = 1.0
+    lift = np.zeros((q.size, 6, k), dtype=complex)
+    lift[:, active, np.arange(k)] = 1.0
     if lateral.size:
-        All = A[:, lateral][:, :, lateral]
-        Alr = A[:, lateral][:, :, active]
-        Arl = A[:, active][:, :, lateral]
-        X = -np.linalg.solve(All, Alr)          # Q_l = X Q_r
-        Arr = Arr + Arl @ X
+        All = J[np.ix_(lateral, lateral)] - iq * np.diag(star.vx[lateral])
+        Alr = J[np.ix_(lateral, active)]
+        Arl = J[np.ix_(active, lateral)]
+        X = -np.linalg.solve(All, np.broadcast_to(Alr, (q.size,) + Alr.shape))
+        Arr = Arr + np.einsum("il,qlj->qij", Arl, X)   # Q_l = X Q_r
         lift[:, lateral, :] = X
     return FourierOperator(q=q, M=cinv * Arr, lift=lift, active=active, J=J)

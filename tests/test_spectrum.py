@@ -1,0 +1,508 @@
+"""Tests of dfcn.spectrum: kappa(q), the low-q form, the decaying modes.
+
+References: closed forms (Eq. hab, Eq. vab, nu2 of Sec. 5.1) and an
+independent mpmath computation (40 digits) of the eigenvalues of the reduced
+matrix of Eq. linearh, built from the exact fixed point with the horizontal
+rows eliminated in mpmath.
+"""
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+import dfcn
+from dfcn.fixed import fixed_point, poisson_ratios
+from dfcn.spectrum import (DecayingModes, LowQ, decaying_modes, low_q,
+                           spectrum)
+from dfcn.star import Star
+
+DPS = 40
+P_GRID = [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3]
+Q_GRID = [1e-8, 1e-6, 1e-3, 0.1, 1.0, 10.0, 1e3]
+STARS = ["horizontal", "vertical", -0.3]
+
+
+# --------------------------------------------------------------------------
+# Independent mpmath reference
+# --------------------------------------------------------------------------
+
+def _mp_fixed(fp, p):
+    """Exact (mp) densities and direction cosines of the fixed point."""
+    star = fp.star
+    phi = -mp.pi / 6 if star.is_horizontal else mp.mpf(star.phi)
+    th = [n * mp.pi / 3 + phi for n in range(6)]
+    if p is not None and star.symmetric:
+        p = mp.mpf(p)
+        P = ([p, p, 1, 1 / p, 1 / p, 1] if star.is_horizontal
+             else [p * p, p, 1 / p, 1 / (p * p), 1 / p, p])
+        P = [mp.mpf(x) for x in P]
+    else:   # the family P_n = exp(A cos(theta_n - alpha)) is exact
+        A, al = mp.mpf(fp.anisotropy), mp.mpf(fp.tilt)
+        P = [mp.exp(A * mp.cos(t - al)) for t in th]
+    tiny = mp.mpf(10) ** (-DPS + 5)
+    vz = [mp.cos(t) if abs(mp.cos(t)) > tiny else mp.mpf(0) for t in th]
+    vx = [mp.sin(t) for t in th]
+    return P, vz, vx
+
+
+def mp_eigs(fp, qs, p=None, vectors=False):
+    """Eigenvalues (and right eigenvectors) of M(q) in mpmath."""
+    with mp.workdps(DPS):
+        P, vz, vx = _mp_fixed(fp, p)
+        J = mp.matrix(6, 6)
+        for n in range(6):
+            a, b, c, d = (n + 1) % 6, (n - 1) % 6, (n + 2) % 6, (n - 2) % 6
+            J[n, n] += -1 - P[c] - P[d]
+            J[n, a] += 1 + P[b]
+            J[n, b] += 1 + P[a]
+            J[n, c] -= P[n]
+            J[n, d] -= P[n]
+        act = [n for n in range(6) if vz[n] != 0]
+        lat = [n for n in range(6) if vz[n] == 0]
+        out = []
+        for q in qs:
+            q = mp.mpf(q)
+            A = J.copy()
+            for i in range(6):
+                A[i, i] -= 1j * q * vx[i]
+
+            def sub(r, c):
+                return mp.matrix([[A[i, j] for j in c] for i in r])
+            Arr = sub(act, act)
+            if lat:
+                X = -mp.inverse(sub(lat, lat)) * sub(lat, act)
+                Arr = Arr + sub(act, lat) * X
+            k = len(act)
+            M = mp.matrix(k, k)
+            for i in range(k):
+                for j in range(k):
+                    M[i, j] = Arr[i, j] / vz[act[i]]
+            if not vectors:
+                out.append(list(mp.eig(M, left=False, right=False)))
+                continue
+            E, ER = mp.eig(M)
+            vecs = []
+            for j in range(k):
+                vr = [ER[i, j] for i in range(k)]
+                full = [mp.mpc(0)] * 6
+                for i, a in enumerate(act):
+                    full[a] = vr[i]
+                if lat:
+                    xl = X * mp.matrix(vr)
+                    for i, l_ in enumerate(lat):
+                        full[l_] = xl[i]
+                vecs.append(full)
+            out.append((E, vecs))
+        return out
+
+
+def _match_error(row, ref):
+    """Largest relative distance from each reference root to its partner."""
+    row = [complex(x) for x in row]
+    worst = 0.0
+    for r in sorted(ref, key=lambda z: -abs(z)):
+        d = [abs(mp.mpc(x) - r) for x in row]
+        i = min(range(len(d)), key=lambda j: d[j])
+        worst = max(worst, float(d[i] / abs(r)))
+        row.pop(i)
+    return worst
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("p", P_GRID)
+def test_spectrum_matches_mpmath(star, p):
+    fp = fixed_point(star, p)
+    ours = spectrum(star, p, Q_GRID)
+    ref = mp_eigs(fp, Q_GRID, p=p)
+    for q, row, rr in zip(Q_GRID, ours, ref):
+        err = _match_error(row, rr)
+        assert err < 1e-10, (star, p, q, err)
+        # moduli, as sorted sets
+        assert np.allclose(np.sort(np.abs(row)),
+                           np.sort([float(abs(x)) for x in rr]),
+                           rtol=1e-10, atol=0)
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("A, alpha", [(1.3, 0.4), (0.5, -1.0), (2.5, 2.0)])
+def test_spectrum_general_fixed_point_matches_mpmath(star, A, alpha):
+    fp = fixed_point(star, anisotropy=A, tilt=alpha)
+    ours = spectrum(star, None, Q_GRID, anisotropy=A, tilt=alpha)
+    ref = mp_eigs(fp, Q_GRID)
+    for q, row, rr in zip(Q_GRID, ours, ref):
+        assert _match_error(row, rr) < 1e-10, (star, A, alpha, q)
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 1e3), ("vertical", 1e3),
+                                     (-0.3, 1e3), ("vertical", 1 + 1e-6)])
+def test_slow_real_part_full_relative_accuracy(star, p):
+    """Re kappa = -D q^2 of the slow pair, far below eps |kappa|."""
+    qs = [1e-10, 1e-8]
+    fp = fixed_point(star, p)
+    ours = spectrum(star, p, qs)
+    for row, rr in zip(ours, mp_eigs(fp, qs, p=p)):
+        slow_ref = sorted(rr, key=abs)[:2]
+        slow = row[np.argsort(np.abs(row))[:2]]
+        for r in slow_ref:
+            got = slow[np.argmin(np.abs(slow - complex(r)))]
+            assert abs(got.real - float(r.real)) < 1e-9 * abs(float(r.real))
+
+
+# --------------------------------------------------------------------------
+# Low-q form: Eq. hab, Eq. vab, c^2 = nu2, slope and curvature
+# --------------------------------------------------------------------------
+
+def _hab(p):
+    with mp.workdps(DPS):
+        p = mp.mpf(p)
+        return (float(4 / (mp.sqrt(3) * (p ** 2 - p ** -2))),
+                float(1 / mp.sqrt(3)))
+
+
+def _vab(p):
+    with mp.workdps(DPS):
+        p = mp.mpf(p)
+
+        def r(n, s):
+            return p ** n + s * p ** -n
+        D = (6 * (2 * r(4, 1) + r(3, 1) + 8 * r(2, 1) + 9 * r(1, 1) + 14)
+             / ((4 * r(1, 1) + 1) ** 2
+                * (2 * r(3, -1) + r(2, -1) - 2 * r(1, -1))))
+        return float(D), float(mp.sqrt(3 / (4 * r(1, 1) + 1)))
+
+
+@pytest.mark.parametrize("p", P_GRID + [0.5, 1 / 3, 1 - 1e-6, 1e-3])
+def test_low_q_equals_eq_hab(p):
+    D_ref, c_ref = _hab(p)
+    D, c = low_q("horizontal", p)
+    assert D == pytest.approx(D_ref, rel=1e-12)
+    assert c == pytest.approx(c_ref, rel=1e-12)
+
+
+@pytest.mark.parametrize("p", P_GRID + [0.5, 1 / 3, 1 - 1e-6, 1e-3])
+def test_low_q_equals_eq_vab(p):
+    D_ref, c_ref = _vab(p)
+    res = low_q("vertical", p)
+    assert isinstance(res, LowQ)
+    D, c = res
+    assert D == pytest.approx(D_ref, rel=1e-12)
+    assert c == pytest.approx(c_ref, rel=1e-12)
+    assert res.D_plus == pytest.approx(res.D_minus, rel=1e-12)
+    assert res[0] == D and res[1] == c and len(res) == 2
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+@pytest.mark.parametrize("p", [1.001, 1.1, 2.0, 5.0, 100.0])
+def test_c_squared_is_nu2(star, p):
+    _, c = low_q(star, p)
+    _, nu2 = poisson_ratios(star, p)
+    assert c ** 2 == pytest.approx(nu2, rel=1e-12)
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("p", [1.1, 2.0, 3.0, 10.0])
+def test_low_q_matches_spectrum_slope_and_curvature(star, p):
+    lq = low_q(star, p)
+    q = 1e-4
+    row = spectrum(star, p, [q])[0]
+    plus = row[np.argmin(np.abs(row - 1j * lq.c_plus * q))]
+    minus = row[np.argmin(np.abs(row + 1j * lq.c_minus * q))]
+    assert plus.imag / q == pytest.approx(lq.c_plus, rel=1e-6)
+    assert -minus.imag / q == pytest.approx(lq.c_minus, rel=1e-6)
+    assert -plus.real / q ** 2 == pytest.approx(lq.D_plus, rel=1e-3)
+    assert -minus.real / q ** 2 == pytest.approx(lq.D_minus, rel=1e-3)
+    # the O(q) correction of -Re kappa / q^2 really is O(q)
+    row2 = spectrum(star, p, [q / 10])[0]
+    plus2 = row2[np.argmin(np.abs(row2 - 1j * lq.c_plus * q / 10))]
+    d1 = abs(-plus.real / q ** 2 - lq.D_plus)
+    d2 = abs(-plus2.real / (q / 10) ** 2 - lq.D_plus)
+    assert d2 < 0.2 * d1 + 1e-12 * lq.D_plus
+
+
+def test_rotated_star_branches_differ():
+    lq = low_q(-0.3, 2.0)
+    assert lq.c_plus != pytest.approx(lq.c_minus, rel=1e-3)
+    assert lq.D_plus != pytest.approx(lq.D_minus, rel=1e-3)
+    assert lq.D == pytest.approx((lq.D_plus + lq.D_minus) / 2)
+    assert lq.c == pytest.approx((lq.c_plus + lq.c_minus) / 2)
+    assert np.all(np.abs(lq.mu.imag) < 1e-12 * np.abs(lq.mu.real))
+
+
+def test_paper_limits_of_eq_vab():
+    """The corrected large-p statements (module docstring)."""
+    for p in [1e4, 1e6]:
+        D, c = low_q("vertical", p)
+        assert c == pytest.approx(np.sqrt(3 / (4 * p)), rel=3 / p)
+        assert D == pytest.approx(3 / (8 * p), rel=3 / p)
+        assert D == pytest.approx(c ** 2 / 2, rel=3 / p)
+    eps = 1e-3
+    D, c = low_q("vertical", 1 + eps)
+    assert D == pytest.approx(1 / (3 * eps), rel=3 * eps)
+    assert c == pytest.approx((1 - 2 * eps ** 2 / 9) / np.sqrt(3),
+                              rel=eps ** 2)
+    assert c == pytest.approx((1 - 2 / (81 * D ** 2)) / np.sqrt(3),
+                              rel=eps ** 2)
+
+
+def test_low_q_p_reciprocal_is_signed():
+    for star in STARS:
+        a, b = low_q(star, 3.0), low_q(star, 1 / 3)
+        assert b.D == pytest.approx(-a.D, rel=1e-12)
+        assert b.c == pytest.approx(a.c, rel=1e-12)
+
+
+def test_low_q_isotropic_point_raises():
+    for star in STARS:
+        with pytest.raises(ValueError, match="p = 1"):
+            low_q(star, 1.0)
+    with pytest.raises(ValueError, match="isotropic"):
+        low_q("vertical", None, anisotropy=0.0)
+
+
+# --------------------------------------------------------------------------
+# Counting, symmetries, structure
+# --------------------------------------------------------------------------
+
+QLOG = np.logspace(-9, 4, 131)
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("p", [1 + 1e-9, 1.001, 1.5, 3.0, 10.0, 1e3, 1e4,
+                               0.5, 1.0])
+def test_exactly_m_decaying(star, p):
+    m = len(Star(star).top)
+    w = spectrum(star, p, QLOG)
+    assert np.all(np.isfinite(w))
+    assert np.all((w.real < 0).sum(axis=1) == m)
+    assert np.all(w.real != 0)
+    dm = decaying_modes(fixed_point(star, p), QLOG)
+    assert dm.kappa.shape == (QLOG.size, m)
+    assert dm.vectors.shape == (QLOG.size, 6, m)
+    assert np.all(dm.kappa.real < 0)
+
+
+def test_horizontal_two_vertical_three():
+    assert spectrum("horizontal", 3.0, [1.0]).shape == (1, 4)
+    assert spectrum("vertical", 3.0, [1.0]).shape == (1, 6)
+    assert decaying_modes(fixed_point("horizontal", 3.0), 1.0).kappa.shape \
+        == (1, 2)
+    assert decaying_modes(fixed_point("vertical", 3.0), 1.0).kappa.shape \
+        == (1, 3)
+
+
+@pytest.mark.parametrize("star", STARS)
+def test_negative_q_is_conjugate(star):
+    q = np.array([1e-7, 0.3, 2.0, 50.0])
+    a = spectrum(star, 2.0, q)
+    b = spectrum(star, 2.0, -q)
+    bc = np.conj(b)
+    order = np.lexsort((bc.imag, bc.real), axis=-1)
+    assert np.allclose(np.take_along_axis(bc, order, axis=1), a, rtol=1e-14,
+                       atol=0)
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+def test_mirror_symmetric_rows_closed_under_conjugation(star):
+    w = spectrum(star, 2.0, QLOG)
+    wc = np.conj(w)
+    order = np.lexsort((wc.imag, wc.real), axis=-1)
+    assert np.array_equal(np.take_along_axis(wc, order, axis=1), w)
+
+
+def test_rows_sorted_and_permutation_invariant():
+    rng = np.random.default_rng(1)
+    q = np.concatenate([QLOG, -QLOG[::7], [0.0]])
+    perm = rng.permutation(q.size)
+    for star in STARS:
+        w = spectrum(star, 2.5, q)
+        assert np.all(np.diff(w.real, axis=1) >= 0)
+        assert np.allclose(spectrum(star, 2.5, q[perm]), w[perm], rtol=1e-13,
+                           atol=0)
+
+
+@pytest.mark.parametrize("star", STARS)
+def test_reciprocal_p_is_rotation_by_pi(star):
+    """P(1/p) is P(p) rotated by pi: kappa(1/p, q) = -conj(kappa(p, q))."""
+    q = np.array([1e-6, 0.1, 1.0, 10.0])
+    a = spectrum(star, 3.0, q)
+    b = -np.conj(spectrum(star, 1 / 3, q))
+    for ra, rb in zip(a, b):
+        assert _match_error(rb, [mp.mpc(x) for x in ra]) < 1e-11
+
+
+def test_q_zero_has_exact_neutral_roots():
+    w = spectrum("horizontal", 3.0, [0.0])[0]
+    assert np.sum(w == 0) == 2
+    w = spectrum("vertical", 2.0, [0.0])[0]
+    assert np.sum(w == 0) == 2
+    w = spectrum("horizontal", 1.0, [0.0])[0]      # M(0) nilpotent at p = 1
+    assert np.all(w == 0)
+    w = spectrum("vertical", 1.0, [0.0])[0]
+    assert np.sum(w == 0) == 4
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+def test_isotropic_point_linear_slow_branch(star):
+    """At p = 1 the two slow decaying roots are -|q| +- (2/9) q^2 (times i
+    for the horizontal star) + O(q^3): linear dispersion down to q = 0."""
+    for q in [1e-5, 1e-3, 1e-2]:
+        for qs in (q, -q):
+            row = spectrum(star, 1.0, [qs])[0]
+            slow = row[row.real < 0]
+            slow = slow[np.argsort(np.abs(slow))[:2]]
+            dev = (slow + q) / q ** 2
+            assert np.allclose(np.abs(dev), 2 / 9, rtol=0.05)
+            if star == "horizontal":
+                assert np.allclose(dev.real, 0, atol=0.05)
+            else:
+                assert np.allclose(dev.imag, 0, atol=1e-6)
+
+
+# --------------------------------------------------------------------------
+# Decaying modes: eigenvectors
+# --------------------------------------------------------------------------
+
+def _residual(fp, q, kappa, v):
+    J = dfcn.boltzmann_jacobian(fp.P)
+    S, C = np.diag(fp.star.vx), np.diag(fp.star.vz)
+    T = J[None] - 1j * q[:, None, None] * S - kappa[:, None, None] * C
+    return np.linalg.norm(T @ v[:, :, None], axis=(1, 2))
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("p", [1.001, 3.0, 30.0])
+def test_decaying_vectors_are_eigenvectors(star, p):
+    fp = fixed_point(star, p)
+    q = np.logspace(-6, 3, 40)
+    dm = decaying_modes(fp, q)
+    assert isinstance(dm, DecayingModes)
+    scale = np.abs(fp.P).max() * 8 + q
+    for j in range(dm.kappa.shape[1]):
+        v = dm.vectors[:, :, j]
+        assert np.allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-14)
+        res = _residual(fp, q, dm.kappa[:, j], v)
+        assert np.all(res < 1e-12 * (scale + np.abs(dm.kappa[:, j])))
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 3.0), ("vertical", 2.0),
+                                     (-0.3, 2.0), ("vertical", 1.001)])
+def test_slow_vectors_match_mpmath(star, p):
+    """Accurate eigenvectors of the slow pair even at q = 1e-8."""
+    fp = fixed_point(star, p)
+    qs = [1e-8, 1e-3, 1.0]
+    dm = decaying_modes(fp, qs)
+    for i, (E, vecs) in enumerate(mp_eigs(fp, qs, p=p, vectors=True)):
+        for j in range(dm.kappa.shape[1]):
+            kap = dm.kappa[i, j]
+            r = min(range(len(E)), key=lambda t: abs(complex(E[t]) - kap))
+            ref = np.array([complex(x) for x in vecs[r]])
+            ref /= np.linalg.norm(ref)
+            overlap = abs(np.vdot(ref, dm.vectors[i, :, j]))
+            assert overlap == pytest.approx(1.0, abs=1e-10), (i, j)
+
+
+def test_decaying_modes_p_below_one_and_isotropic():
+    """p < 1 and p = 1 still have m decaying roots (module docstring)."""
+    for star in STARS:
+        for p in [0.5, 1.0]:
+            dm = decaying_modes(fixed_point(star, p), [1e-5, 1.0])
+            assert dm.kappa.shape[1] == len(Star(star).top)
+    # p < 1: the decaying roots are the fast ones (|kappa| = O(1) as q -> 0)
+    dm = decaying_modes(fixed_point("horizontal", 0.5), [1e-6])
+    assert np.all(np.abs(dm.kappa) > 0.5)
+
+
+# --------------------------------------------------------------------------
+# Regions A, B, C (Fig. hhspectrum) and Fig. hvspectrum
+# --------------------------------------------------------------------------
+
+def _slow_real(star, p, q):
+    w = spectrum(star, p, q)
+    neg = np.where(w.real < 0, w.real, -np.inf)
+    return neg.max(axis=1)          # uppermost decaying real part
+
+
+def test_regions_abc_horizontal_p_1001():
+    p = 1.001
+    D, c = low_q("horizontal", p)
+    # A: quadratic for q << c / D ~ 1e-3
+    qa = np.array([1e-7, 1e-6, 1e-5])
+    assert np.allclose(-_slow_real("horizontal", p, qa) / qa ** 2, D,
+                       rtol=0.05)
+    q_ab = low_q("horizontal", p).q_AB
+    assert q_ab == pytest.approx(1e-3, rel=0.01)
+    assert np.all(-_slow_real("horizontal", p, [3 * q_ab])
+                  < 0.4 * D * (3 * q_ab) ** 2)
+    # B: linear between, Re kappa ~ -q (the isotropic -|q|), q ~ 0.03 .. 1
+    qb = np.array([0.05, 0.1, 0.3])
+    rb = -_slow_real("horizontal", p, qb)
+    assert np.allclose(rb / qb, 1.0, atol=0.05)
+    # C: a plateau of |Re kappa| at large q
+    qc = np.array([100.0, 1000.0, 1e4])
+    rc = -_slow_real("horizontal", p, qc)
+    assert np.ptp(rc) < 0.01 * rc.mean()
+    assert rc.mean() == pytest.approx(np.sqrt(12), rel=0.01)
+
+
+def test_regions_horizontal_p_3():
+    p = 3.0
+    D, _ = low_q("horizontal", p)
+    q = np.array([1e-3, 1e-2])
+    assert np.allclose(-_slow_real("horizontal", p, q) / q ** 2, D, rtol=1e-3)
+    # no q > 0 with Re kappa = 0: the uppermost decaying branch stays < 0
+    assert np.all(_slow_real("horizontal", p, QLOG) < 0)
+
+
+def test_hvspectrum_peak_near_2_5():
+    """Vertical p = 2: the uppermost real branch has its broad local maximum
+    at q ~ 2.5 (Fig. hvcontour), after the pair splits at q ~ 1.95."""
+    q = np.linspace(1.0, 6.0, 2001)
+    r = _slow_real("vertical", 2.0, q)
+    inner = np.flatnonzero((r[1:-1] > r[:-2]) & (r[1:-1] > r[2:])) + 1
+    assert inner.size == 1
+    q_peak = q[inner[0]]
+    assert 2.4 < q_peak < 2.65
+    assert r[inner[0]] == pytest.approx(-0.8066, abs=2e-3)
+    # p = 1.1 has no such peak near 2.5: Re kappa decreases there
+    r11 = _slow_real("vertical", 1.1, np.array([2.0, 2.5, 3.0]))
+    assert r11[0] > r11[1] > r11[2]
+
+
+# --------------------------------------------------------------------------
+# Input validation
+# --------------------------------------------------------------------------
+
+def test_value_errors():
+    fp = fixed_point("horizontal", 2.0)
+    with pytest.raises(ValueError, match="q"):
+        spectrum("horizontal", 2.0, [1.0, np.nan])
+    with pytest.raises(ValueError, match="q"):
+        spectrum("horizontal", 2.0, [np.inf])
+    with pytest.raises(ValueError, match="q"):
+        spectrum("horizontal", 2.0, [[1.0, 2.0]])
+    with pytest.raises(ValueError, match="q"):
+        spectrum("horizontal", 2.0)
+    with pytest.raises(ValueError, match="p"):
+        spectrum("horizontal", 0.0, [1.0])
+    with pytest.raises(ValueError, match="p"):
+        spectrum("horizontal", -1.0, [1.0])
+    with pytest.raises(ValueError, match="orientation"):
+        spectrum("diagonal", 2.0, [1.0])
+    with pytest.raises(ValueError, match="orientation"):
+        spectrum(0.5, 2.0, [1.0])
+    with pytest.raises(ValueError, match="p"):
+        low_q("horizontal")
+    with pytest.raises(ValueError, match="anisotropy"):
+        low_q("horizontal", None, anisotropy=-1.0)
+    with pytest.raises(ValueError, match="nonzero"):
+        decaying_modes(fp, [0.0, 1.0])
+    with pytest.raises(ValueError, match="FixedPoint"):
+        decaying_modes("horizontal", [1.0])
+    with pytest.raises(ValueError, match="q"):
+        decaying_modes(fp, ["a"])
+
+
+def test_public_api_exported():
+    assert dfcn.spectrum is spectrum
+    assert dfcn.low_q is low_q
+    assert dfcn.decaying_modes is decaying_modes
