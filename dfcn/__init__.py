@@ -41,3 +41,4 @@ from .fixed import FixedPoint, fixed_point, fixed_set_tangent, poisson_ratios  #
 from .spectrum import DecayingModes, LowQ, decaying_modes, low_q, spectrum  # noqa: E402
 from .nfold import NFoldModes, NFoldSlab, NFoldStar, NFoldSymmetricBlock, NFoldUnstableMode, nfold_critical_depth, nfold_modes, nfold_most_unstable_mode, nfold_negativity_depth, nfold_slab, nfold_star, nfold_symmetric_block  # noqa: E402
 from .icosa import IcosaFixedPoint, IcosaLowQ, IcosaSpectrum, IcosaStar, icosa_boltzmann, icosa_boltzmann_jacobian, icosa_fixed_point, icosa_low_q, icosa_poisson_ratios, icosa_spectrum, icosa_star, icosa_stress  # noqa: E402
+from .response import GaussianLoad, Response, ResponseSolver, asymptotic_response, flamant, response  # noqa: E402
