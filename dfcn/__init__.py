@@ -42,3 +42,5 @@ from .spectrum import DecayingModes, LowQ, decaying_modes, low_q, spectrum  # no
 from .nfold import NFoldModes, NFoldSlab, NFoldStar, NFoldSymmetricBlock, NFoldUnstableMode, nfold_critical_depth, nfold_modes, nfold_most_unstable_mode, nfold_negativity_depth, nfold_slab, nfold_star, nfold_symmetric_block  # noqa: E402
 from .icosa import IcosaFixedPoint, IcosaLowQ, IcosaSpectrum, IcosaStar, icosa_boltzmann, icosa_boltzmann_jacobian, icosa_fixed_point, icosa_low_q, icosa_poisson_ratios, icosa_spectrum, icosa_star, icosa_stress  # noqa: E402
 from .response import GaussianLoad, Response, ResponseSolver, asymptotic_response, flamant, response  # noqa: E402
+from .slab import SlabProfile, slab  # noqa: E402
+from .phase import PhasePortrait, phase_portrait  # noqa: E402

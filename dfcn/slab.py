@@ -1,0 +1,1050 @@
+"""Horizontally uniform slab profiles (Sec. 3, Figs. soln and solnv).
+
+The slab ``0 <= z <= d`` is loaded uniformly: the densities of the chains
+that *enter* it are given (directions ``star.top`` at ``z = 0``,
+``star.bottom`` at ``z = d``); the outgoing densities are found.  With
+``d/dx = 0`` Eq. discretemaster becomes ``vz_n dP_n/dz = R_n(P)``; for the
+lateral (``vz = 0``) directions of the horizontal star it is algebraic,
+``R_l = 0``, and is linear in ``P_l``, so ``P_l`` is eliminated explicitly
+(for the symmetric case this is Eq. hp2).
+
+Closed form (horizontal star, ``P0 = P1`` at the top, ``P3 = P4`` at the
+bottom)
+-------------------------------------------------------------------------
+``G = P1 + P3`` is constant and ``dP1/dz = k (1 - P1 P3) = -dP3/dz`` with
+``k = 2 G / ((1 + G) sqrt 3)`` (Eq. hp13).  With ``a = P1(0)``,
+``b = P3(d)``, ``B = a b``, ``M = max(a, b)``, ``m = min(a, b)`` and the roots
+``s >= 1/s`` of ``P^2 - G P + 1`` (``G = s + 1/s``, ``gamma = (s - 1/s)/2``),
+the solutions of Eq. solns are selected by
+
+* ``B > 1``: tanh branch (type I), ``s`` in ``(M, inf)``;
+* ``B < 1``, ``M > 1``: coth branch (type II), ``s`` in ``[max(1, s0), M)``
+  with ``s0 + 1/s0 = a + b``; when ``a + b < 2`` and ``d`` is below
+  ``tau2 = (1/(M - 1) - 1/(1 - m)) / k(2)``, ``k(2) = 4/(3 sqrt 3)``, the
+  tan branch (``G < 2``) instead, and the rational ``G = 2`` solution at
+  ``d = tau2``;
+* ``M <= 1``, ``B < 1``: tan branch (type III), ``G`` in ``(a + b, 2)``,
+  ``G -> 2`` like ``2 - (pi/(k(2) d))^2`` (or with ``pi/2`` when ``M = 1``);
+* ``B = 1``: the uniform fixed point ``(a, 1/a)`` at every depth.
+
+``kind`` is the paper's classification of the boundary data (I: ``B >= 1``,
+II: ``B < 1 < M``, III: ``B < 1``, ``M <= 1``); ``branch`` says which
+expression of Eq. solns (or which limit) the profile is.
+
+The depth equation ``2 k gamma d = ln[(a - 1/s)(b - 1/s)/((a - s)(b - s))]``
+is solved by bracketed root finding in a variable that keeps every factor a
+sum of terms of one sign: ``eta = ln|s - M|`` for tanh and deep coth (so
+``s - M ~ exp(-2 k gamma d)`` may underflow without loss), ``ln(s - 1)`` with
+the atanh form ``ln ratio = log1p(2 gamma Y/(X - gamma Y))`` near ``G = 2``
+in the coth branch, and ``G = 2 cos(theta)`` / ``G = 2 sin(phi)`` with
+``k g d = atan2(g Y, X)`` (``X = u0 u1 + g^2``, ``Y = G - a - b``,
+``u0 = a - G/2``, ``u1 = G/2 - b``) in the tan branch.  ``a b - 1``,
+``a - 1``, ``2 - a - b`` and ``M - m`` are computed exactly (rational
+arithmetic) and rounded once, so ``B = 1 +- 1e-9`` and ``G = 2 +- 1e-9``
+lose nothing.
+
+The profile is evaluated from the Riccati initial-value solution anchored at
+the boundary from which the flow contracts,
+``P(t) = [2 gamma c + r (s - c) eps] / [2 gamma + (s - c) eps]``,
+``eps = expm1(2 k gamma t)`` (rescaled by ``exp(-2 k gamma t)`` when
+``t > 0``), ``r = 1/s``: ``P1`` from the top and ``P3`` from the bottom
+(tanh), ``P3`` from the bottom and ``P1 = G - P3`` (coth); in the tan branch
+``P1 = sin(theta1) / cos(theta1 - beta)`` with ``theta1 = theta1(0) + k g z``,
+``sin beta = G/2``, ``cos beta = g``, on the side of ``z = C`` where
+``P1 <= P3`` and the mirror formula for ``P3`` on the other side.  All terms
+are positive, so densities from ``1e-8`` to ``1e8`` come out to a relative
+accuracy of about ``1e-14`` (tests: ``<= 1e-12`` against 30+ digit mpmath),
+except where the float ``z`` or ``d`` itself is ill-conditioned (a
+transition of width ``1/(2 k gamma)`` placed at ``z ~ d/2``).
+
+Limits of positive data: ``a = b = 0`` has the zero solution for
+``d <= sqrt(3)/2`` and, beyond it, the limit of ``a, b -> 0+``, a
+self-sustained network with ``G > 0`` (``P = 0`` also solves the equations
+there; it is the ``d < sqrt 3/2`` continuation).  Densities are capped at
+``1e100`` so that no product can overflow.
+
+Numerical solution (all other cases)
+------------------------------------
+A two-point boundary value problem, solved by collocation
+(:func:`scipy.integrate.solve_bvp`, 4th-order Lobatto IIIA, analytic
+Jacobian) for the non-lateral densities.  Symmetries of the data are built
+in: for ``x -> -x`` symmetric data (horizontal and vertical stars) only one
+density of each mirror pair is an unknown, which also removes the marginal
+tilt mode of the fixed set along which Newton's method otherwise drifts into
+sheared states; for ``z -> d - z`` symmetric data (Fig. solnv) the half slab
+``[0, d/2]`` is solved with ``P_n = P_{n'}`` at the mid-plane (``n'`` the
+mirror image of ``n``, ``theta -> pi - theta``), which pins the
+transition at ``d/2`` (its position is otherwise exponentially sensitive to
+the data in deep slabs: it sits ~``ln(1/epsilon)/(2 k gamma)`` from a
+boundary when the data break the symmetry by ``epsilon``).  The solution is
+reached by a homotopy in the boundary data from the isotropic fixed point
+``P = 1`` -- an exact solution at every depth -- to the requested data
+(step length adapted), which follows the positive branch; continuation in
+depth from small data can end on the linear theory's negative branch.  The
+final solve at ``tol`` is preceded by one at ``30 tol``; ``error_estimate``
+is their largest componentwise relative difference (floored at ``1e-12`` of
+the largest density), i.e. the error of the coarser solution, an
+over-estimate of the returned one's (tests: true errors are 10-100 times
+smaller).  Collocation preserves linear invariants, so ``sigma_zz`` and
+``sigma_xz`` are constant to rounding.  If collocation fails (e.g. entering
+densities ~1e3, whose layers of width ~1e-3 need more than the 50000-node
+limit), the last solution is returned with ``converged=False``,
+``error_estimate=inf`` and a message.
+
+Paper vs computation
+--------------------
+The paper's Sec. 3 states the linear theory's ``P3(d) < 0`` for
+``d > sqrt(3)/2`` when ``P1(0), P3(0)`` are given.  With the slab's own
+boundary data (``P1(0) = a``, ``P3(d) = b``) the linear theory gives
+``G = (a + b) / (1 - 2 d / sqrt 3)``, negative for ``d > sqrt(3)/2``: then
+both outgoing densities ``P3(0) = G - a`` and ``P1(d) = G - b`` are negative,
+and at ``d = sqrt(3)/2`` there is no solution at all (resonance).
+
+The paper says of type II (e.g. ``P3(d) = 0``) that, followed up from the
+bottom, the densities approach their fixed-point values "like 1/z".  The
+closed form gives an exponential approach, ``1/s - P3 ~ exp(-2 k gamma
+(d - z))``: for ``P1(0) = 3``, ``P3(d) = 0``, ``d = 20`` the logarithmic
+decrement per unit depth is 2.3686 = ``2 k gamma`` (``G = 10/3``).  The
+``1/z`` law belongs to ``G = 2``, i.e. to type III (and type II with
+``P1(0) -> 1``).
+
+``C`` (the centre of the tanh / coth / tan form) behaves like ``1/gamma``
+near ``G = 2`` and is ill-conditioned there (relative error up to
+``eps G^2/|G^2 - 4|``); the profile itself is not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+from numbers import Integral
+from typing import Any, Callable, Mapping, Optional
+
+import numpy as np
+from scipy.integrate import solve_bvp
+from scipy.optimize import brentq
+
+from ._checks import real_array, real_scalar
+from .star import Star, as_star, boltzmann, boltzmann_jacobian, stress
+
+__all__ = ["SlabProfile", "slab"]
+
+_SQRT3 = math.sqrt(3.0)
+_K2 = 4.0 / (3.0 * _SQRT3)          # k at G = 2
+_EPS = np.finfo(float).eps
+_MAX_DENSITY = 1e100
+_LINEAR_THRESHOLD = _SQRT3 / 2.0
+_BRENT = dict(xtol=1e-15, rtol=4 * _EPS, maxiter=500)     # log variables
+_BRENT_ANGLE = dict(xtol=1e-300, rtol=4 * _EPS, maxiter=500)
+
+
+# ---------------------------------------------------------------------------
+# Result
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SlabProfile:
+    """Depth profile of a horizontally uniform slab.
+
+    Attributes
+    ----------
+    star : Star
+    depth : float
+        ``d``.
+    top, bottom : dict
+        Entering densities ``{direction: P_n}`` at ``z = 0`` and ``z = d``.
+    z : ndarray, shape (nz,)
+        Evaluation depths.
+    P : ndarray, shape (6, nz)
+        Chain densities.
+    sigma_zz, sigma_xx, sigma_xz : ndarray, shape (nz,)
+        Stress (Eq. stresstensor); ``sigma_zz`` and ``sigma_xz`` are constant
+        in ``z`` (force balance).
+    G, C : float or None
+        Constants of Eq. solns (``P1 + P3`` and the centre of the tanh / coth /
+        tan form; ``C`` is ``None`` for the fixed point and the zero solution);
+        ``G`` is also given for the linear theory; ``None`` otherwise.
+    kind : {"I", "II", "III"} or None
+        Paper's type of the boundary data (closed-form case only).
+    branch : str or None
+        ``"tanh"``, ``"coth"``, ``"tan"``, ``"rational"`` (``G = 2``),
+        ``"fixed"`` (``B = 1``), ``"zero"`` or ``"linear"``.
+    method : str
+        ``"closed form"``, ``"collocation"`` or ``"linear closed form"``.
+    fusion : bool
+    tol : float
+        Requested tolerance.
+    error_estimate : float
+        Estimated largest relative error of ``P``.
+    converged : bool
+    physical : bool
+        All densities non-negative.
+    message : str
+    """
+
+    star: Star
+    depth: float
+    top: dict
+    bottom: dict
+    z: np.ndarray
+    P: np.ndarray
+    sigma_zz: np.ndarray
+    sigma_xx: np.ndarray
+    sigma_xz: np.ndarray
+    G: Optional[float]
+    C: Optional[float]
+    kind: Optional[str]
+    branch: Optional[str]
+    method: str
+    fusion: bool
+    tol: float
+    error_estimate: float
+    converged: bool
+    physical: bool
+    message: str
+    _evaluate: Callable = field(repr=False, compare=False, default=None)
+
+    def __call__(self, z):
+        """Densities ``P`` (shape ``(6, nz)``) at new depths, no re-solve."""
+        return self._evaluate(_check_z(z, self.depth))
+
+    def at(self, z):
+        """The same solution evaluated at the depths ``z`` (no re-solve)."""
+        z = _check_z(z, self.depth)
+        P = self._evaluate(z)
+        sig = stress(self.star, P)
+        return replace(self, z=z, P=P, sigma_zz=sig.sigma_zz,
+                       sigma_xx=sig.sigma_xx, sigma_xz=sig.sigma_xz)
+
+
+# ---------------------------------------------------------------------------
+# Input checks
+# ---------------------------------------------------------------------------
+
+def _check_z(z, depth):
+    z = real_array("z", np.atleast_1d(np.asarray(z, dtype=float))
+                   if np.ndim(z) == 0 else z, ndim=1,
+                   allowed=f"in [0, depth] = [0, {depth:g}]")
+    if np.any(z < 0.0) or np.any(z > depth):
+        raise ValueError(f"z must lie in [0, depth] = [0, {depth:g}]; got "
+                         f"values in [{z.min():g}, {z.max():g}]")
+    return z
+
+
+def _face(star, name, value, face):
+    """Entering densities of one face as ``{direction: float}``."""
+    entering = star.entering(face)
+    allowed = "finite, >= 0 and <= 1e100"
+    if isinstance(value, Mapping):
+        out = {}
+        for key, v in value.items():
+            if isinstance(key, (bool, np.bool_)) or not isinstance(
+                    key, (Integral, np.integer)):
+                raise ValueError(f"{name}: direction keys must be integers "
+                                 f"in {entering}; got {key!r}")
+            n = int(key)
+            if n not in entering:
+                raise ValueError(
+                    f"{name}: direction {n} does not enter the slab at the "
+                    f"{face} of the {star.name} star (entering directions: "
+                    f"{entering})")
+            if n in out:
+                raise ValueError(f"{name}: direction {n} given twice")
+            out[n] = real_scalar(f"{name}[{n}]", v, low=0.0,
+                                 high=_MAX_DENSITY, allowed=allowed)
+        missing = [n for n in entering if n not in out]
+        if missing:
+            raise ValueError(f"{name} must give the density of every entering "
+                             f"direction {entering}; missing {missing}")
+        return {n: out[n] for n in entering}
+    v = real_scalar(name, value, low=0.0, high=_MAX_DENSITY,
+                    allowed=allowed + " (or a mapping {direction: density})")
+    return {n: v for n in entering}
+
+
+# ---------------------------------------------------------------------------
+# Public entry point
+# ---------------------------------------------------------------------------
+
+def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
+         method="auto"):
+    """Profile of the horizontally uniform slab ``0 <= z <= depth``.
+
+    Parameters
+    ----------
+    star : Star or str or float
+        The star (``"horizontal"``, ``"vertical"`` or an angle).
+    top, bottom : float or mapping
+        Densities of the chains entering at ``z = 0`` (directions
+        ``star.top``) and at ``z = depth`` (``star.bottom``): one number for
+        all entering directions of the face, or ``{direction: density}``
+        naming each entering direction exactly once (a missing one is an
+        error).  Finite, ``>= 0``, ``<= 1e100``.
+    depth : float
+        ``d`` in ``(0, 1e15]``.
+    z : array_like, optional
+        Evaluation depths in ``[0, depth]``.  Default: 201 uniform points
+        merged with points clustered (sinh / geometric spacing on the
+        profile's own length ``1/(2 k gamma)``, or its power-law scale in the
+        tan branch) at the boundary layers and the transition ``z = C``; for
+        the numerical solution the adaptive collocation mesh, which is
+        clustered where the profile varies.
+    tol : float, keyword-only
+        Residual tolerance of the numerical solution (``[1e-11, 1e-3]``;
+        below ~1e-11 collocation in double precision runs out of nodes);
+        its true error is typically 10-100 times smaller, and
+        ``error_estimate`` reports it.  The closed forms are exact to
+        rounding and ignore it.
+    fusion : bool, keyword-only
+        ``False`` drops the fusion terms (the linear theory of Sec. 3): its
+        solution is returned faithfully, negative densities included, with
+        ``physical=False`` and a message.
+    method : {"auto", "closed", "bvp"}, keyword-only
+        ``"auto"`` uses the closed form whenever it applies (horizontal
+        star, ``P0 = P1`` at the top, ``P3 = P4`` at the bottom), ``"bvp"``
+        forces the numerical solution.
+
+    Returns
+    -------
+    SlabProfile
+
+    Notes
+    -----
+    Closed form: Eq. hp13 and Eq. solns (see the module docstring for the
+    branches and how they are evaluated without overflow or cancellation).
+    ``P2 = P5 = (G + P1 P3)/(1 + G)`` (Eq. hp2), stresses Eq. hhsigma.
+
+    Examples
+    --------
+    >>> prof = slab("horizontal", 3.0, 3.0, 10.0)
+    >>> prof.kind, prof.branch, round(prof.G, 6)
+    ('I', 'tanh', 3.33335)
+    """
+    star = as_star(star)
+    top = _face(star, "top", top, "top")
+    bottom = _face(star, "bottom", bottom, "bottom")
+    d = real_scalar("depth", depth, low=0.0, high=1e15, low_open=True,
+                    allowed="in (0, 1e15]")
+    tol = real_scalar("tol", tol, low=1e-11, high=1e-3,
+                      allowed="in [1e-11, 1e-3]")
+    if not isinstance(fusion, (bool, np.bool_)):
+        raise ValueError(f"fusion must be True or False; got {fusion!r}")
+    fusion = bool(fusion)
+    if method not in ("auto", "closed", "bvp"):
+        raise ValueError("method must be 'auto', 'closed' or 'bvp'; got "
+                         f"{method!r}")
+    zz = None if z is None else _check_z(z, d)
+    symmetric = (star.is_horizontal and top[0] == top[1]
+                 and bottom[3] == bottom[4])
+    if method == "closed" and not symmetric:
+        raise ValueError("method='closed' needs the horizontal star with "
+                         "P0 = P1 at the top and P3 = P4 at the bottom")
+    base = dict(star=star, depth=d, top=top, bottom=bottom, fusion=fusion,
+                tol=tol)
+    if symmetric and method != "bvp":
+        a, b = top[1], bottom[3]
+        if fusion:
+            sol = _closed_form(a, b, d)
+            return _finish(base, zz, sol.grid() if zz is None else zz,
+                           sol.evaluate, G=sol.G, C=sol.C, kind=sol.kind,
+                           branch=sol.branch, method="closed form",
+                           error_estimate=sol.error_estimate, converged=True,
+                           message=sol.message)
+        lin = _linear_closed(a, b, d)
+        return _finish(base, zz, np.linspace(0.0, d, 201), lin.evaluate,
+                       G=lin.G, C=None, kind=None, branch="linear",
+                       method="linear closed form",
+                       error_estimate=8 * _EPS, converged=True,
+                       message=lin.message)
+    return _bvp(base, zz)
+
+
+def _finish(base, zz, grid, evaluate, *, message, **fields):
+    z = grid if zz is None else zz
+    P = evaluate(z)
+    if not np.all(np.isfinite(P)):  # pragma: no cover - guarded by design
+        raise RuntimeError("slab produced non-finite densities; please report")
+    physical = bool(np.all(P >= 0.0))
+    if not physical and not message:
+        message = "negative densities: unphysical solution"
+    sig = stress(base["star"], P)
+    return SlabProfile(z=z, P=P, sigma_zz=sig.sigma_zz, sigma_xx=sig.sigma_xx,
+                       sigma_xz=sig.sigma_xz, physical=physical,
+                       message=message, _evaluate=evaluate, **base, **fields)
+
+
+# ---------------------------------------------------------------------------
+# Linear theory, horizontal symmetric (Sec. 3)
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Linear:
+    a: float
+    b: float
+    d: float
+    G: float
+    message: str
+
+    def evaluate(self, z):
+        c = 2.0 * self.G / _SQRT3
+        P1 = self.a + c * z
+        P3 = self.b + c * (self.d - z)
+        return _assemble(P1, P3, P1 + P3)
+
+
+def _linear_closed(a, b, d):
+    """``dP1/dz = 2G/sqrt 3 = -dP3/dz``, ``P2 = P1 + P3 = G`` (no fusion)."""
+    den = 1.0 - 2.0 * d / _SQRT3
+    if den == 0.0:
+        raise ValueError("depth must differ from sqrt(3)/2 in the linear "
+                         "theory (fusion=False): at d = sqrt(3)/2 its slab "
+                         "problem has no solution (resonance)")
+    G = (a + b) / den
+    msg = ""
+    if d > _LINEAR_THRESHOLD and a + b > 0:
+        msg = ("linear theory (fusion=False): for d > sqrt(3)/2 it gives "
+               f"G = {G:.6g} < 0 and negative outgoing densities "
+               f"P3(0) = {G - a:.6g}, P1(d) = {G - b:.6g}: unphysical")
+    return _Linear(a, b, d, G, msg)
+
+
+def _assemble(P1, P3, P2):
+    return np.stack([P1, P1, P2, P3, P3, P2])
+
+
+# ---------------------------------------------------------------------------
+# Closed form, horizontal symmetric (Eq. solns)
+# ---------------------------------------------------------------------------
+
+def _exact(x):
+    """Round an exact Fraction once."""
+    return float(x)
+
+
+@dataclass(frozen=True)
+class _Data:
+    """Boundary data ordered so that ``M = P1(0) >= m = P3(d)``."""
+
+    a: float                # original P1(0)
+    b: float                # original P3(d)
+    d: float
+    M: float
+    m: float
+    swapped: bool
+    Mm1: float              # M - 1
+    one_m: float            # 1 - m
+    Bm1: float              # M m - 1
+    tmab: float             # 2 - M - m
+    Mmm: float              # M - m
+
+    @classmethod
+    def of(cls, a, b, d):
+        M, m = (a, b) if a >= b else (b, a)
+        FM, Fm = Fraction(M), Fraction(m)
+        return cls(a=a, b=b, d=d, M=M, m=m, swapped=a < b,
+                   Mm1=_exact(FM - 1), one_m=_exact(1 - Fm),
+                   Bm1=_exact(FM * Fm - 1), tmab=_exact(2 - FM - Fm),
+                   Mmm=_exact(FM - Fm))
+
+
+def _k(G):
+    return 2.0 * G / ((1.0 + G) * _SQRT3)
+
+
+# --- G >= 2: the real roots s, 1/s -----------------------------------------
+
+@dataclass(frozen=True)
+class _Real:
+    """Accurate pieces at a trial ``s`` (G >= 2)."""
+
+    s: float
+    sm1: float          # s - 1
+    Ms1: float          # M s - 1  (> 0)
+    ms1: float          # m s - 1  (sign of B - 1)
+    log_sM: float       # ln|s - M|
+    s_m: float          # s - m  (> 0)
+    log_s_m: float      # ln(s - m)
+
+    @property
+    def G(self):
+        return self.s + 1.0 / self.s
+
+    @property
+    def twogam(self):
+        return self.sm1 * (self.s + 1.0) / self.s
+
+    @property
+    def log_ratio(self):
+        """``ln[(M - 1/s)(m - 1/s) / ((M - s)(m - s))]``."""
+        return (math.log(self.Ms1) + math.log(abs(self.ms1))
+                - 2.0 * math.log(self.s) - self.log_sM - self.log_s_m)
+
+
+def _tanh_pieces(D, eta):
+    """tanh branch, ``s = M + exp(eta)``."""
+    delta = math.exp(eta) if eta < 709.0 else math.inf
+    if not math.isfinite(delta):
+        raise OverflowError
+    s = D.M + delta
+    sm1 = D.Mm1 + delta
+    if D.Mmm > 0.0:
+        log_s_m = float(np.logaddexp(math.log(D.Mmm), eta))
+    else:
+        log_s_m = eta
+    return _Real(s=s, sm1=sm1, Ms1=D.M * sm1 + D.Mm1, ms1=D.Bm1 + D.m * delta,
+                 log_sM=eta, s_m=D.Mmm + delta, log_s_m=log_s_m)
+
+
+def _coth_eta_pieces(D, eta):
+    """coth branch near ``s = M``: ``s = M - exp(eta)``."""
+    e = math.exp(eta)
+    s = D.M - e
+    sm1 = D.Mm1 - e
+    s_m = D.Mmm - e
+    return _Real(s=s, sm1=sm1, Ms1=D.M * sm1 + D.Mm1, ms1=D.Bm1 - D.m * e,
+                 log_sM=eta, s_m=s_m, log_s_m=math.log(s_m))
+
+
+def _coth_sigma_pieces(D, psi):
+    """coth branch near ``s = 1``: ``s = 1 + exp(psi)``."""
+    sig = math.exp(psi)
+    s = 1.0 + sig
+    Ms = D.Mm1 - sig
+    s_m = sig + D.one_m
+    return _Real(s=s, sm1=sig, Ms1=D.M * sig + D.Mm1,
+                 ms1=-(D.one_m - D.m * sig), log_sM=math.log(Ms), s_m=s_m,
+                 log_s_m=math.log(s_m))
+
+
+def _F_log(D, p):
+    """``ln ratio - 2 k gamma d`` (decreasing in s)."""
+    return p.log_ratio - _k(p.G) * p.twogam * D.d
+
+
+def _F_atanh(D, p):
+    """``(ln ratio)/(2 gamma) - k d``, accurate as ``gamma -> 0``.
+
+    ``ln ratio = log1p(2 gamma Y / (X - gamma Y))`` with ``Y = G - a - b``
+    and ``X - gamma Y = (s - m)(M - s)``.
+    """
+    s = p.s
+    twogam = p.twogam
+    Y = p.sm1 * p.sm1 / s + D.tmab             # (G - 2) + (2 - a - b)
+    Pm = p.s_m * math.exp(p.log_sM)            # (s - m)(M - s)
+    x = twogam * Y / Pm
+    if twogam == 0.0:
+        return Y / Pm - _k(p.G) * D.d
+    return math.log1p(x) / twogam - _k(p.G) * D.d
+
+
+def _solve_tanh(D):
+    F = lambda eta: _F_log(D, _tanh_pieces(D, eta))  # noqa: E731
+    # At s -> M: F ~ c0 - eta (or - 2 eta when a = b) - 2 k gamma d.
+    p0 = _tanh_pieces(D, -800.0)
+    c = 2.0 if D.Mmm == 0.0 else 1.0
+    g0 = p0.log_ratio + c * (-800.0)          # the eta-independent part
+    est = (g0 - _k(p0.G) * p0.twogam * D.d) / c
+    lo = min(est - 10.0, math.log(D.M) - 1.0)
+    while F(lo) <= 0.0:
+        lo = 2.0 * lo - 10.0
+    hi = max(est + 10.0, math.log(D.M) + 1.0)
+    while True:
+        try:
+            if F(hi) < 0.0:
+                break
+        except OverflowError:  # pragma: no cover - cannot happen for d > 0
+            raise RuntimeError("tanh bracket failed; please report") from None
+        hi += 5.0
+    eta = brentq(F, lo, hi, **_BRENT)
+    return _tanh_pieces(D, eta)
+
+
+def _solve_coth(D):
+    """Root in ``s`` in ``(1, M)``; ``F < 0`` at ``s -> 1`` (d > tau2)."""
+    half = 0.5 * D.Mm1
+    p_mid = _coth_eta_pieces(D, math.log(half))
+    if _F_log(D, p_mid) <= 0.0:
+        # Root in s in (s_mid, M): eta-rep, eta in (-inf, ln half].
+        F = lambda eta: _F_log(D, _coth_eta_pieces(D, eta))  # noqa: E731
+        hi = math.log(half)
+        g0 = _coth_eta_pieces(D, -800.0)
+        est = g0.log_ratio - 800.0 - _k(g0.G) * g0.twogam * D.d
+        lo = min(est - 10.0, hi - 1.0)
+        while F(lo) <= 0.0:
+            lo = 2.0 * lo - 10.0
+        if F(hi) == 0.0:
+            return p_mid, "coth"
+        eta = brentq(F, lo, hi, **_BRENT)
+        return _coth_eta_pieces(D, eta), "coth"
+    F = lambda psi: _F_atanh(D, _coth_sigma_pieces(D, psi))  # noqa: E731
+    hi = math.log(half)
+    lo = -140.0                                   # s - 1 = 1.6e-61
+    if F(lo) >= 0.0:
+        return None, "rational"
+    psi = brentq(F, lo, hi, **_BRENT)
+    return _coth_sigma_pieces(D, psi), "coth"
+
+
+# --- G < 2: complex roots --------------------------------------------------
+
+@dataclass(frozen=True)
+class _Complex:
+    G: float
+    g: float            # sqrt(1 - G^2/4)
+    h: float            # 1 - G/2
+    u0: float           # M - G/2
+    u1: float           # G/2 - m
+    Y: float            # G - M - m
+
+
+def _tan_theta(D, th):
+    """``G = 2 cos theta``: accurate near G = 2."""
+    h = 2.0 * math.sin(0.5 * th) ** 2
+    return _Complex(G=2.0 * math.cos(th), g=math.sin(th), h=h,
+                    u0=D.Mm1 + h, u1=D.one_m - h, Y=D.tmab - 2.0 * h)
+
+
+def _tan_phi(D, ph):
+    """``G = 2 sin phi``: accurate for small G."""
+    G = 2.0 * math.sin(ph)
+    return _Complex(G=G, g=math.cos(ph), h=1.0 - 0.5 * G, u0=D.M - 0.5 * G,
+                    u1=0.5 * G - D.m, Y=G - D.M - D.m)
+
+
+def _F_tan(D, p):
+    """``atan2(g Y, X)/g - k d`` with ``X = u0 u1 + g^2`` (increasing in G)."""
+    X = p.u0 * p.u1 + p.g * p.g
+    return math.atan2(p.g * p.Y, X) / p.g - _k(p.G) * D.d
+
+
+def _solve_tan(D):
+    """Root in ``G`` in ``(a + b, 2)``; ``F_tan`` increases with ``G``.
+
+    ``None`` when there is no root (only ``a = b = 0`` at ``d <= sqrt 3/2``),
+    ``"rational"`` when it lies within rounding of ``G = 2``.  If rounding
+    puts the sign change at the ``G = a + b`` end (``k d`` below the
+    rounding of ``Y/X``), that end is the root to working precision.
+    """
+    quarter = 0.25 * math.pi
+    F_ph = lambda ph: _F_tan(D, _tan_phi(D, ph))     # noqa: E731
+    F_th = lambda th: _F_tan(D, _tan_theta(D, th))   # noqa: E731
+    ph_lo = math.asin(min(1.0, 0.5 * (D.M + D.m)))   # G = a + b
+    if ph_lo < quarter and F_ph(quarter) >= 0.0:
+        # phi-rep, G = 2 sin(phi) <= sqrt 2.
+        lo = max(ph_lo, 1e-200)
+        if F_ph(lo) >= 0.0:
+            return None if D.M == 0.0 else _tan_phi(D, lo)
+        return _tan_phi(D, brentq(F_ph, lo, quarter, **_BRENT_ANGLE))
+    # theta-rep, G = 2 cos(theta) >= sqrt 2; G = a + b at
+    # 1 - G/2 = 2 sin^2(theta/2) = (2 - a - b)/2, exactly rounded.
+    th_hi = quarter if ph_lo < quarter else 2.0 * math.asin(
+        math.sqrt(0.25 * D.tmab))
+    th_lo = 1e-60
+    if F_th(th_lo) <= 0.0:
+        return "rational"
+    if F_th(th_hi) >= 0.0:
+        return _tan_theta(D, th_hi)
+    return _tan_theta(D, brentq(F_th, th_lo, th_hi, **_BRENT_ANGLE))
+
+
+# --- the assembled closed form ----------------------------------------------
+
+@dataclass(frozen=True)
+class _Closed:
+    D: _Data
+    kind: str
+    branch: str
+    G: float
+    C: Optional[float]
+    params: Any
+    message: str = ""
+
+    @property
+    def error_estimate(self):
+        """Rounding error times the phase condition number (tested)."""
+        return float(32.0 * _EPS * (1.0 + self._phase))
+
+    @property
+    def _phase(self):
+        p = self.params
+        if self.branch in ("tanh", "coth"):
+            return _k(self.G) * p.twogam * self.D.d
+        if self.branch == "tan":
+            return _k(self.G) * p.g * self.D.d
+        if self.branch == "rational":
+            return _K2 * self.D.d * (abs(self.D.Mm1) + abs(self.D.one_m))
+        return 0.0
+
+    def grid(self):
+        d = self.D.d
+        pts = [np.linspace(0.0, d, 201)]
+        if self.branch in ("tanh", "coth"):
+            L = 1.0 / (_k(self.G) * self.params.twogam)
+            off = L * np.sinh(np.linspace(0.0, math.asinh(60.0), 80))
+            pts += [off, d - off]
+            if self.C is not None and 0.0 < self.C < d:
+                pts += [self.C + off, self.C - off]
+        elif self.branch in ("tan", "rational"):
+            off = d * np.geomspace(1e-6, 0.5, 80)
+            pts += [off, d - off]
+            if self.C is not None and 0.0 < self.C < d:
+                pts += [self.C + off, self.C - off]
+        z = np.concatenate(pts)
+        return np.unique(np.clip(z, 0.0, d))
+
+    def evaluate(self, z):
+        D = self.D
+        z = np.asarray(z, dtype=float)
+        if self.branch == "zero":
+            P1 = np.zeros_like(z)
+            return _assemble(P1, P1, P1)
+        if self.branch == "fixed":
+            P1 = np.full_like(z, D.a)
+            P3 = np.full_like(z, D.b)
+        else:
+            # Work in the frame where P1(0) = M >= P3(d) = m.
+            zz = D.d - z if D.swapped else z
+            P1, P3 = getattr(self, "_eval_" + self.branch)(zz)
+            if D.swapped:
+                P1, P3 = P3, P1
+            P1 = np.where(z == 0.0, D.a, P1)
+            P3 = np.where(z == D.d, D.b, P3)
+        G = self.G
+        return _assemble(P1, P3, (G + P1 * P3) / (1.0 + G))
+
+    # Real roots: anchored Riccati solutions ------------------------------
+    def _riccati(self, c, log_sc, x):
+        """``P' = k (P - s)(P - 1/s)`` from ``P(0) = c`` after ``x = 2 k g t``.
+
+        ``s - c = exp(log_sc) > 0``, ``x >= 0``: the contracting direction;
+        all terms positive.  ``exp(-x)`` and ``s - c`` are scaled together
+        so neither underflow nor overflow can occur.
+        """
+        p = self.params
+        r = 1.0 / p.s
+        L = np.maximum(-x, log_sc)
+        w = np.exp(-x - L)                     # exp(-x) / exp(L)
+        v = np.exp(log_sc - L) * -np.expm1(-x)  # (s - c)(1 - exp(-x))/exp(L)
+        return (p.twogam * c * w + r * v) / (p.twogam * w + v)
+
+    def _eval_tanh(self, z):
+        D, p = self.D, self.params
+        xs = _k(self.G) * p.twogam
+        P1 = self._riccati(D.M, p.log_sM, xs * z)
+        P3 = self._riccati(D.m, p.log_s_m, xs * (D.d - z))
+        # The larger of the two from G - smaller: sigma_zz exactly constant,
+        # the smaller one (down to 1/s) keeps its relative accuracy.
+        big1 = P1 >= P3
+        return np.where(big1, self.G - P3, P1), np.where(big1, P3, self.G - P1)
+
+    def _eval_coth(self, z):
+        D, p = self.D, self.params
+        xs = _k(self.G) * p.twogam
+        P3 = self._riccati(D.m, p.log_s_m, xs * (D.d - z))
+        return self.G - P3, P3
+
+    # Complex roots: angles ------------------------------------------------
+    def _eval_tan(self, z):
+        D, p = self.D, self.params
+        G, g = p.G, p.g
+        kg = _k(G) * g
+        beta = math.atan2(0.5 * G, g)
+        th1_0 = math.atan2(D.M * g, D.M * p.h - D.Mm1)
+        th3_d = math.atan2(D.m * g, D.one_m + D.m * p.h)
+        C = (beta - th1_0) / kg
+        top = z <= C
+        th = np.where(top, th1_0 + kg * z, th3_d + kg * (D.d - z))
+        Pn = np.sin(th) / (g * np.cos(th) + 0.5 * G * np.sin(th))
+        P1 = np.where(top, Pn, G - Pn)
+        P3 = np.where(top, G - Pn, Pn)
+        return P1, P3
+
+    def _eval_rational(self, z):
+        # G = 2, P' = k2 (P - 1)^2: P1 from the top if M < 1 (contracting),
+        # else P3 from the bottom (m < 1 always here).
+        D = self.D
+        t = _K2 * (D.d - z)
+        q = D.one_m
+        P3 = D.m + t * q * q / (1.0 + q * t)
+        return 2.0 - P3, P3
+
+
+def _kind(D):
+    if D.Bm1 >= 0.0:
+        return "I"
+    return "II" if D.M > 1.0 else "III"
+
+
+def _closed_form(a, b, d):
+    D = _Data.of(a, b, d)
+    kind = _kind(D)
+    if D.Bm1 == 0.0:
+        return _Closed(D, kind, "fixed", G=a + b, C=None, params=None)
+    if D.Bm1 > 0.0:
+        p = _solve_tanh(D)
+        return _real_closed(D, kind, "tanh", p)
+    if D.M > 1.0:
+        tau2 = 0.0 if D.tmab <= 0.0 else D.tmab / (
+            _K2 * D.Mm1 * D.one_m)
+        if d > tau2:
+            p, branch = _solve_coth(D)
+            if branch == "coth":
+                return _real_closed(D, kind, "coth", p)
+            return _rational(D, kind)
+        if d == tau2:
+            return _rational(D, kind)
+    if D.M == 0.0 and d <= _LINEAR_THRESHOLD:
+        return _Closed(D, kind, "zero", G=0.0, C=None, params=None,
+                       message="no chains enter and d <= sqrt(3)/2: P = 0")
+    p = _solve_tan(D)
+    if p == "rational":
+        return _rational(D, kind)
+    if p is None:  # a = b = 0 at d <= sqrt 3/2 is handled above
+        return _Closed(D, kind, "zero", G=0.0, C=None, params=None)
+    # C (where P1 = G/2) from the original top value, so no d - C cancels:
+    # (beta - theta1(0))/(k g) when P1(0) = M, (beta - theta3(d))/(k g) of
+    # the mirrored frame when P1(0) = m.
+    kg = _k(p.G) * p.g
+    beta = math.atan2(0.5 * p.G, p.g)
+    if D.swapped:
+        th = math.atan2(D.m * p.g, D.one_m + D.m * p.h)
+    else:
+        th = math.atan2(D.M * p.g, D.M * p.h - D.Mm1)
+    C = (beta - th) / kg
+    msg = ""
+    if D.M == 0.0:
+        msg = ("no chains enter, d > sqrt(3)/2: the limit of positive "
+               "entering densities (P = 0 also solves the equations)")
+    return _Closed(D, kind, "tan", G=p.G, C=C, params=p, message=msg)
+
+
+def _real_closed(D, kind, branch, p):
+    # C from the original P1(0) = a:  ln|(a - 1/s)/(a - s)| / (2 k gamma),
+    # with the accurate pieces of a = M or a = m (no d - C cancellation).
+    if D.swapped:
+        num, den = abs(p.ms1), p.log_s_m
+    else:
+        num, den = p.Ms1, p.log_sM
+    C = (math.log(num) - math.log(p.s) - den) / (_k(p.G) * p.twogam)
+    return _Closed(D, kind, branch, G=p.G, C=C, params=p)
+
+
+def _rational(D, kind):
+    # u = P1 - 1 = u0 / (1 - k2 u0 z), pole at C = 1/(k2 u0), u0 = a - 1.
+    u0 = -D.one_m if D.swapped else D.Mm1
+    C = 1.0 / (_K2 * u0) if u0 != 0.0 else None
+    return _Closed(D, kind, "rational", G=2.0, C=C, params=None)
+
+
+# ---------------------------------------------------------------------------
+# Numerical two-point boundary value problem
+# ---------------------------------------------------------------------------
+
+def _z_mirror(star):
+    """Index map of the reflection ``z -> d - z`` (``theta -> pi - theta``)."""
+    if star.is_horizontal:
+        return tuple((4 - n) % 6 for n in range(6))
+    if star.is_vertical:
+        return tuple((3 - n) % 6 for n in range(6))
+    return None
+
+
+class _System:
+    """``vz_n dP_n/dz = R_n(P)`` reduced to independent non-lateral densities.
+
+    ``P = E y``: with ``x_mirror`` the unknowns ``y`` are one representative
+    of each orbit of the reflection ``x -> -x`` (symmetric data give a
+    symmetric solution; solving the reduced system also removes the
+    marginal tilt mode of the fixed set, along which Newton's method can
+    otherwise drift into sheared states).  Lateral (``vz = 0``) densities
+    are eliminated from ``R_l = 0``, which is linear in ``P_l``.
+    """
+
+    def __init__(self, star, fusion, x_mirror=False):
+        self.star = star
+        self.fusion = fusion
+        active = [int(n) for n in np.flatnonzero(star.vz != 0.0)]
+        rep = {n: n for n in range(6)}
+        if x_mirror:
+            rep = {n: min(n, star.mirror[n]) for n in range(6)}
+        self.reps = np.array(sorted({rep[n] for n in active}))
+        pos = {n: i for i, n in enumerate(self.reps)}
+        self.pos = {n: pos[rep[n]] for n in active}
+        self.E = np.zeros((6, self.reps.size))
+        for n in active:
+            self.E[n, self.pos[n]] = 1.0
+        self.lateral = np.array(star.lateral, dtype=int)
+        self.inv_vz = 1.0 / star.vz[self.reps]
+
+    def full(self, y):
+        """All six densities; lateral ones from ``R_l = 0`` (linear in P_l)."""
+        P = np.tensordot(self.E, y, axes=(1, 0))
+        for l in self.lateral:
+            up, dn = P[(l + 1) % 6], P[(l - 1) % 6]
+            num = up + dn
+            den = 1.0
+            if self.fusion:
+                num = num + up * dn
+                den = 1.0 + P[(l + 2) % 6] + P[(l - 2) % 6]
+            P[l] = num / den
+        return P
+
+    def rhs(self, z, y):
+        R = boltzmann(self.full(y), fusion=self.fusion)
+        return R[self.reps] * self.inv_vz[:, None]
+
+    def jac(self, z, y):
+        P = self.full(y)
+        J = boltzmann_jacobian(P, fusion=self.fusion)     # (6, 6, n)
+        l = self.lateral
+        if l.size:
+            # dP_l/dP_m = -J_lm / J_ll for the non-lateral m.
+            others = np.setdiff1d(np.arange(6), l)
+            dPl = -J[l][:, others] / J[l, l][:, None, :]
+            J = J.copy()
+            J[:, others] += np.einsum("iln,ljn->ijn", J[:, l], dPl)
+            J[:, l] = 0.0
+        Jr = np.einsum("imn,mj->ijn", J[self.reps], self.E)
+        return Jr * self.inv_vz[:, None, None]
+
+
+def _bvp(base, zz):
+    star, d, tol = base["star"], base["depth"], base["tol"]
+    top, bottom = base["top"], base["bottom"]
+    xsym = star.symmetric and all(
+        top[n] == top[star.mirror[n]] for n in star.top) and all(
+        bottom[n] == bottom[star.mirror[n]] for n in star.bottom)
+    zm = _z_mirror(star)
+    zsym = zm is not None and all(top[n] == bottom[zm[n]] for n in star.top)
+    sysm = _System(star, base["fusion"], x_mirror=xsym)
+    nr = sysm.reps.size
+    # Boundary conditions: entering densities at the top; at the bottom, or
+    # (z-symmetric data) P_n = P_zm(n) at the mid-plane of the half slab.
+    tops = sorted({sysm.pos[n]: n for n in star.top}.items())
+    bots = sorted({sysm.pos[n]: n for n in star.bottom}.items())
+    itop = np.array([i for i, _ in tops])
+    vtop = np.array([top[n] for _, n in tops])
+    target = {"top": vtop, "bot": None}
+    Ja = np.zeros((nr, nr))
+    Jb = np.zeros((nr, nr))
+    Ja[np.arange(itop.size), itop] = 1.0
+    if zsym:
+        imid = np.array([sysm.pos[zm[n]] for _, n in tops])
+        Jb[itop.size + np.arange(itop.size), itop] = 1.0
+        Jb[itop.size + np.arange(itop.size), imid] = -1.0
+        length = 0.5 * d
+
+        def bc(ya, yb):
+            return np.concatenate([ya[itop] - target["top"],
+                                   yb[itop] - yb[imid]])
+    else:
+        ibot = np.array([i for i, _ in bots])
+        vbot = np.array([bottom[n] for _, n in bots])
+        Jb[itop.size + np.arange(ibot.size), ibot] = 1.0
+        length = d
+
+        def bc(ya, yb):
+            return np.concatenate([ya[itop] - target["top"],
+                                   yb[ibot] - target["bot"]])
+
+    def bc_jac(ya, yb):
+        return Ja, Jb
+
+    def solve(x, y, t):
+        with np.errstate(all="ignore"):
+            return solve_bvp(sysm.rhs, bc, x, y, fun_jac=sysm.jac,
+                             bc_jac=bc_jac, tol=t, max_nodes=50000)
+
+    # Homotopy in the boundary data from the isotropic fixed point P = 1
+    # (an exact solution at every depth) to the requested data: entering
+    # densities v(lam) = 1 + lam (v - 1) for v < 1 and v**lam for v > 1.
+    # The step in lam grows after a success and shrinks after a failure;
+    # the last solution is the next initial guess.  This follows the
+    # positive branch (a continuation in depth from small data can land on
+    # the linear theory's negative one).
+    def homotopy(lam):
+        def at(v):
+            return np.where(v > 1.0, v ** lam, 1.0 + lam * (v - 1.0))
+        return at(vtop), None if zsym else at(vbot)
+
+    def solve_at(lam, x, y, t):
+        target["top"], target["bot"] = homotopy(lam)
+        return solve(x, y, t)
+
+    loose = max(30.0 * tol, 1e-6)
+    vmax = max(np.max(vtop), 0.0 if zsym else np.max(vbot))
+    x = np.linspace(0.0, length, max(21, min(2001, int(4 * length) + 1)))
+    res = solve_at(0.0, x, np.ones((nr, x.size)), loose)
+    lam, step = 0.0, 0.25
+    while res.status == 0 and lam < 1.0:
+        nxt = min(1.0, lam + step)
+        trial = solve_at(nxt, res.x, res.y, loose)
+        if trial.status == 0:
+            res, lam, step = trial, nxt, min(2.0 * step, 1.0)
+        elif step > 1e-3:
+            step *= 0.25
+        else:
+            res = trial
+    target["top"], target["bot"] = homotopy(1.0)
+    # Final solves at 30 tol and at tol: their difference estimates the
+    # error of the first, hence (over-)estimates that of the returned one.
+    coarse = res
+    if res.status == 0 and 30.0 * tol < loose:
+        coarse = solve(res.x, res.y, 30.0 * tol)
+    if coarse.status == 0:
+        res = solve(coarse.x, coarse.y, tol)
+    converged = coarse.status == 0 and res.status == 0
+    with np.errstate(all="ignore"):
+        converged = converged and bool(np.all(np.isfinite(res.y)))
+    if not converged and res.status == 0:
+        res = coarse
+    zero = False
+    if converged:
+        ymax = float(np.max(np.abs(res.y)))
+        zero = ymax < 1e-12 and vmax == 0.0
+        # Componentwise relative difference, floored at 1e-12 of the
+        # largest density (so densities down to that are relative).
+        err = 0.0 if zero else float(np.max(
+            np.abs(coarse.sol(res.x) - res.y)
+            / np.maximum(np.abs(res.y), 1e-12 * ymax)))
+        message = ""
+    else:
+        err = math.inf
+        message = f"collocation did not converge: {res.message}"
+
+    sol = res.sol
+    if zero:
+        # No chains enter and the homotopy ends at P = 0: the exact zero
+        # solution (the d -> 0 continuation; compare the closed form's).
+        def sol(z):
+            return np.zeros((nr,) + np.shape(z))
+        message = "no chains enter: P = 0"
+    if zsym:
+        perm = np.array(zm)
+
+        def evaluate(z):
+            z = np.asarray(z, dtype=float)
+            with np.errstate(all="ignore"):
+                lower = z > length
+                P = sysm.full(sol(np.where(lower, d - z, z)))
+            return np.where(lower, P[perm], P)
+
+        mesh = np.concatenate([res.x, d - res.x])
+    else:
+        def evaluate(z):
+            with np.errstate(all="ignore"):
+                return sysm.full(sol(np.asarray(z, dtype=float)))
+
+        mesh = res.x
+    # Default grid: the adaptive mesh (clustered where the profile varies),
+    # thinned to at most ~2000 nodes, plus 201 uniform points.
+    mesh = mesh[::max(1, mesh.size // 2000)]
+    grid = np.unique(np.concatenate([mesh, [d], np.linspace(0.0, d, 201)]))
+    prof = _finish(base, zz, grid, evaluate, G=None, C=None, kind=None,
+                   branch=None, method="collocation", error_estimate=err,
+                   converged=converged, message=message)
+    if not base["fusion"] and not prof.physical:
+        prof = replace(prof, message="linear theory (fusion=False): "
+                       "negative densities, unphysical")
+    return prof

@@ -1,0 +1,480 @@
+"""Slab profiles (Sec. 3, Figs. soln, solnv): closed forms and collocation."""
+
+import math
+from fractions import Fraction
+
+import mpmath as mp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import dfcn
+from dfcn.slab import _K2, SlabProfile, slab
+from dfcn.star import Star, boltzmann
+
+from _mpslab import depth_for, reference
+
+EPS = np.finfo(float).eps
+SQ3 = math.sqrt(3.0)
+
+
+def _closed(prof):
+    return prof._evaluate.__self__
+
+
+def _compare_mp(a, b, d, nz=13, tol=1e-12):
+    """Max relative error of P1, P3 vs mpmath, allowing the float z's
+    condition number ``eps |dlnP/dz| (z + d)``; also G."""
+    prof = slab("horizontal", a, b, d)
+    assert prof.branch in ("tanh", "coth", "tan")
+    z = np.linspace(0.0, d, nz)
+    if prof.C is not None and 0.0 < prof.C < d:
+        z = np.union1d(z, [prof.C, 0.5 * (prof.C + d), 0.5 * prof.C])
+    q = prof.at(z)
+    cl = _closed(prof)
+    guess = (prof.G, cl.params.g) if prof.branch == "tan" else \
+        cl.params.log_sM
+    G, C, P1, P3, dP1 = reference(a, b, d, list(z), prof.branch, guess)
+    assert abs(mp.mpf(prof.G) - G) <= 16 * EPS * G
+    # C: rounding of 2 k gamma d (~eps d), and its 1/gamma singularity at
+    # G = 2 (the float G's rounding, relative eps G^2/|G^2 - 4|).
+    sing = abs(G * G - 4)
+    if sing > 1e-2:      # near G = 2, C ~ 1/gamma is ill-conditioned
+        tolC = (1e-13 * max(1.0, abs(C)) + 4 * EPS * d
+                + 16 * EPS * abs(C) * G * G / sing)
+        assert abs(mp.mpf(prof.C) - C) <= tolC
+    worst = 0.0
+    for i, zi in enumerate(z):
+        for num, ref, der in ((q.P[1, i], P1[i], dP1[i]),
+                              (q.P[3, i], P3[i], -dP1[i])):
+            if abs(ref) < 1e-30 * G:        # an exact zero at the boundary
+                assert num == 0.0
+                continue
+            rel = float(abs(mp.mpf(num) - ref) / abs(ref))
+            cond = float(abs(der / ref)) * (zi + d) * EPS
+            assert rel <= max(tol, 16 * cond), (zi, num, ref, rel, cond)
+            # ... and within the profile's own error estimate.
+            assert rel <= max(prof.error_estimate, 16 * cond)
+            worst = max(worst, rel / max(tol, 16 * cond))
+    return prof, worst
+
+
+PAIRS = [(3.0, 3.0), (3.0, 0.5), (0.5, 3.0), (0.5, 0.5), (0.3, 0.9),
+         (1e-6, 1e-6), (1e6, 2e-6), (1e-6, 1e6), (1e6, 1e6), (1e-8, 5.0),
+         (1.5, 0.4), (0.0, 0.7), (1e6, 1e-8), (1.0 + 1e-9, 1.0 - 2e-9)]
+
+
+@pytest.mark.parametrize("d", [1e-3, 1.0, 10.0, 100.0, 1e3, 1e4])
+@pytest.mark.parametrize("a,b", PAIRS)
+def test_closed_form_vs_mpmath(a, b, d):
+    prof, _ = _compare_mp(a, b, d)
+    B = Fraction(a) * Fraction(b)
+    expected = "I" if B >= 1 else ("II" if max(a, b) > 1 else "III")
+    assert prof.kind == expected
+    if B > 1:
+        assert prof.branch == "tanh"
+    elif max(a, b) <= 1:
+        assert prof.branch == "tan"
+
+
+@pytest.mark.parametrize("G", [2 - 1e-9, 2 + 1e-9, 2 - 1e-12, 2 + 1e-12,
+                               2 - 1e-6, 2 + 1e-6])
+@pytest.mark.parametrize("a,b", [(1.5, 0.4), (0.4, 1.5), (1.2, 0.7)])
+def test_near_G2_type_II(a, b, G):
+    """Across G = 2 at d ~ tau2: tan below, coth above, both to 1e-12."""
+    d = float(depth_for(a, b, G))
+    prof, _ = _compare_mp(a, b, d)
+    assert prof.branch == ("coth" if G > 2 else "tan")
+    assert prof.kind == "II"
+    assert abs(prof.G - G) <= 4 * EPS
+
+
+@pytest.mark.parametrize("a,b,G", [(0.5, 0.5, 2 - 1e-7), (0.9, 0.2, 2 - 1e-9),
+                                   (1 + 1e-6, 1 + 1e-6, 2 + 1e-9),
+                                   (1 + 2e-6, 1 + 1e-7, 2 + 1e-7)])
+def test_near_G2_deep_types_I_III(a, b, G):
+    d = float(depth_for(a, b, G))
+    prof, _ = _compare_mp(a, b, d)
+    assert prof.branch == ("tanh" if G > 2 else "tan")
+    assert abs(prof.G - G) <= 8 * EPS
+
+
+@pytest.mark.parametrize("d", [1e-3, 1.0, 10.0, 1e3, 1e4])
+@pytest.mark.parametrize("e", [1e-9, -1e-9, 1e-15, -1e-15])
+@pytest.mark.parametrize("a,b", [(3.0, 1 / 3), (1e-6, 1e6), (1.0, 1.0)])
+def test_near_B1(a, b, e, d):
+    """B = 1 +- e: tanh above, coth/tan below, all to 1e-12 vs mpmath."""
+    if a == b:
+        a = 1.0 + e
+    elif a < 1:
+        a = (1 + e) * 1e-6
+    else:
+        b = (1 + e) / 3
+    prof, _ = _compare_mp(a, b, d)
+    assert prof.branch in (("tanh",) if a * b > 1 else ("coth", "tan"))
+
+
+def test_type_boundaries_continuous():
+    """Profiles at B = 1 +- 1e-9 and at G = 2 +- 1e-9 agree to ~1e-9."""
+    z = np.linspace(0, 10, 41)
+    lo = slab("horizontal", 2.0, (1 - 1e-9) / 2, 10.0, z=z)
+    hi = slab("horizontal", 2.0, (1 + 1e-9) / 2, 10.0, z=z)
+    fx = slab("horizontal", 2.0, 0.5, 10.0, z=z)
+    assert (lo.branch, hi.branch, fx.branch) == ("coth", "tanh", "fixed")
+    assert np.max(np.abs(lo.P - hi.P) / fx.P) < 3e-9
+    assert np.max(np.abs(lo.P - fx.P) / fx.P) < 3e-9
+    d_lo = float(depth_for(1.5, 0.4, 2 - 1e-9))
+    d_hi = float(depth_for(1.5, 0.4, 2 + 1e-9))
+    zz = np.linspace(0, d_lo, 21)
+    t = slab("horizontal", 1.5, 0.4, d_lo, z=zz)
+    c = slab("horizontal", 1.5, 0.4, d_hi, z=zz)
+    assert (t.branch, c.branch) == ("tan", "coth")
+    assert np.max(np.abs(t.P - c.P) / c.P) < 1e-8
+
+
+def test_rational_G2():
+    """d = tau2 exactly: G = 2, u = u0/(1 - k u0 z) (checked in mpmath)."""
+    a, b = 1.5, 0.25
+    tau2 = 0.25 / (_K2 * 0.5 * 0.75)
+    z = np.linspace(0.0, tau2, 11)
+    prof = slab("horizontal", a, b, tau2, z=z)
+    assert prof.branch == "rational" and prof.G == 2.0 and prof.kind == "II"
+    with mp.workdps(40):
+        k = 4 / (3 * mp.sqrt(3))
+        u0 = mp.mpf(a) - 1
+        for zi, p1, p3 in zip(z, prof.P[1], prof.P[3]):
+            ref = 1 + u0 / (1 - k * u0 * mp.mpf(zi))
+            assert abs(p1 - ref) <= 1e-14 * ref
+            assert abs(p3 - (2 - ref)) <= 1e-14 * (2 - ref)
+    assert abs(prof.C - 1 / (_K2 * 0.5)) < 1e-14
+    # Neighbours on both sides: tan and coth, within 1e-11 of it.
+    for f, br in ((1 - 1e-12, "tan"), (1 + 1e-12, "coth")):
+        q = slab("horizontal", a, b, tau2 * f, z=z * f)
+        assert q.branch == br
+        assert np.max(np.abs(q.P - prof.P) / prof.P) < 1e-11
+
+
+def test_profile_invariants():
+    """BCs exact, G and sigma_zz constant, Eq. hp2, positivity, symmetry."""
+    for a, b, d in [(3, 3, 10), (3, 0.1, 10), (0.5, 0.5, 100),
+                    (1e6, 1e-8, 1.0), (1e-8, 1e-8, 1.0), (0.9, 1e-8, 1e3),
+                    (2.0, 7.0, 5.0), (1.5, 0.4, 0.3)]:
+        p = slab("horizontal", a, b, d)
+        P = p.P
+        assert P[0, 0] == P[1, 0] == a and P[3, -1] == P[4, -1] == b
+        assert p.z[0] == 0.0 and p.z[-1] == d and np.all(np.diff(p.z) > 0)
+        assert np.all(P >= 0) and p.physical and p.converged
+        assert np.allclose(P[1] + P[3], p.G, rtol=4 * EPS, atol=0)
+        assert np.ptp(p.sigma_zz) <= 16 * EPS * p.sigma_zz[0]
+        assert np.allclose(p.sigma_zz, 1.5 * p.G, rtol=4 * EPS)
+        assert np.array_equal(P[2], P[5]) and np.array_equal(P[0], P[1])
+        assert np.allclose(P[2], (p.G + P[1] * P[3]) / (1 + p.G), rtol=4 * EPS)
+        assert np.allclose(p.sigma_xx, 2 * P[2] + 0.5 * (P[1] + P[3]),
+                           rtol=8 * EPS)
+        assert np.max(np.abs(p.sigma_xz)) <= 4 * EPS * p.sigma_zz[0]
+        # Reflection z -> d - z with P1 <-> P3 maps (a, b) to (b, a).
+        m = slab("horizontal", b, a, d, z=d - p.z)
+        # (d - (d - z) != z in floats: allow the z-rounding, 1e-15 G.)
+        assert np.allclose(m.P[3], P[1], rtol=1e-13, atol=1e-15 * p.G)
+        assert np.allclose(m.P[1], P[3], rtol=1e-13, atol=1e-15 * p.G)
+        # The Boltzmann equation itself (Eq. discretemaster) is satisfied.
+        R = boltzmann(P)
+        assert np.max(np.abs(R[[2, 5]])) <= 1e-14 * np.max(P)
+
+
+def test_ode_residual_finite_differences():
+    """dP1/dz (6th-order central differences) = k (1 - P1 P3) (Eq. hp13)."""
+    for a, b, d in [(3, 3, 10), (3, 0.1, 4), (0.5, 0.5, 20), (1.5, 0.4, 0.3),
+                    (0.2, 4.0, 3.0)]:
+        p = slab("horizontal", a, b, d)
+        h = 1e-3 * min(1.0, d)
+        z = np.linspace(4 * h, d - 4 * h, 50)
+        c = np.array([-1, 9, -45, 0, 45, -9, 1]) / 60.0
+        P1 = np.stack([p(z + j * h)[1] for j in range(-3, 4)])
+        dP1 = (c @ P1) / h
+        q = p(z)
+        k = 2 * p.G / ((1 + p.G) * SQ3)
+        rhs = k * (1 - q[1] * q[3])
+        scale = np.max(np.abs(rhs)) + 1e-300
+        assert np.max(np.abs(dP1 - rhs)) <= 1e-8 * scale
+
+
+def test_deep_plateaus_flat():
+    p = slab("horizontal", 3.0, 3.0, 100.0)
+    assert p.C == 50.0
+    top = (p.z > 5) & (p.z < 30)
+    bot = (p.z > 70) & (p.z < 95)
+    s = p.G / 2 + math.sqrt(p.G ** 2 / 4 - 1)
+    assert np.ptp(p.P[1, top]) <= 6 * EPS and np.ptp(p.P[3, bot]) <= 6 * EPS
+    assert np.allclose(p.P[1, top], s, rtol=2 * EPS)
+    assert np.allclose(p.P[3, top], 1 / s, rtol=2 * EPS)
+    assert np.max(np.abs(p.P[1, top] * p.P[3, top] - 1)) < 4 * EPS
+    # sigma_xx: bump in the transition region (Fig. soln(a)).
+    i = np.argmin(np.abs(p.z - 50.0))
+    assert p.sigma_xx[i] > p.sigma_xx[top].max() + 0.5
+    # Type III deep: plateau at (1, 1) in the middle, power-law edges.
+    q = slab("horizontal", 0.5, 0.5, 1e4, z=[0.0, 100.0, 5000.0, 9900.0])
+    assert abs(q.P[1, 2] - 1) < 1e-6 and abs(q.P[1, 1] - 1) > 1e-3
+    assert q.C == pytest.approx(5000.0, rel=1e-14)
+
+
+def test_extreme_densities_and_depths():
+    """No overflow / cancellation for densities 1e-8..1e8 and d up to 1e4."""
+    for a in [0.0, 1e-8, 1e-3, 0.5, 1.0, 2.0, 1e3, 1e8]:
+        for b in [0.0, 1e-8, 0.7, 1.0, 1e8]:
+            for d in [1e-4, 0.5, 10.0, 1e4]:
+                p = slab("horizontal", a, b, d)
+                assert np.all(np.isfinite(p.P)) and np.all(p.P >= 0)
+                assert p.P[1, 0] == a and p.P[3, -1] == b
+                if p.G > 0:
+                    assert np.ptp(p.sigma_zz) <= 16 * EPS * p.sigma_zz[0]
+    # P3(0) ~ 1/a far below P1 ~ a keeps its relative accuracy.
+    p = slab("horizontal", 1e8, 1e8, 1e4, z=[0.0])
+    assert p.P[3, 0] == pytest.approx(1e-8, rel=4 * EPS)
+
+
+def test_zero_load():
+    p = slab("horizontal", 0.0, 0.0, 0.5)
+    assert p.branch == "zero" and np.all(p.P == 0) and p.G == 0.0
+    q = slab("horizontal", 0.0, 0.0, 2.0)
+    assert q.branch == "tan" and q.G > 0 and "P = 0" in q.message
+    # It is the limit of positive entering densities.
+    r = slab("horizontal", 1e-12, 1e-12, 2.0, z=q.z)
+    assert np.max(np.abs(r.P - q.P)) < 1e-10
+    # Below sqrt(3)/2 the positive-data solutions vanish with the data.
+    s = slab("horizontal", 1e-12, 1e-12, 0.8)
+    assert s.G < 1e-10
+
+
+def test_linear_theory():
+    for d in [0.5, 0.8]:
+        p = slab("horizontal", 2.0, 1.0, d, fusion=False)
+        assert p.physical and p.branch == "linear"
+        assert p.G == pytest.approx(3.0 / (1 - 2 * d / SQ3), rel=1e-14)
+    p = slab("horizontal", 2.0, 1.0, 1.0, fusion=False)
+    assert not p.physical and p.P[3, 0] < 0 and p.G < 0
+    assert "unphysical" in p.message
+    assert p.P[1, 0] == 2.0 and p.P[3, -1] == 1.0
+    assert np.allclose(np.diff(p.P[1]) / np.diff(p.z), 2 * p.G / SQ3)
+    # Even a huge P3 entering from below cannot keep P3(0) positive.
+    q = slab("horizontal", 0.0, 1e6, 0.9, fusion=False)
+    assert q.P[3, 0] < 0
+    with pytest.raises(ValueError, match="depth"):
+        slab("horizontal", 1.0, 1.0, SQ3 / 2, fusion=False)
+    # The numerical BVP without fusion agrees.
+    r = slab("horizontal", {0: 2.0, 1: 2.0}, {3: 1.0, 4: 1.0}, 0.5,
+             fusion=False, method="bvp", z=p.z[:1])
+    assert r.P[3, 0] == pytest.approx(
+        slab("horizontal", 2.0, 1.0, 0.5, fusion=False, z=[0.0]).P[3, 0],
+        rel=1e-8)
+
+
+# --- numerical BVP ----------------------------------------------------------
+
+SOLNV_TOP = {0: 4.0, 1: 2.5, 5: 2.5}
+SOLNV_BOT = {3: 4.0, 2: 2.5, 4: 2.5}
+
+
+def _check_bvp(p):
+    assert p.converged and p.method == "collocation"
+    assert p.error_estimate < 1e-6
+    st = p.star
+    for n in st.top:
+        assert abs(p.P[n, 0] - p.top[n]) <= 1e-12 * p.top[n]
+    for n in st.bottom:
+        assert abs(p.P[n, -1] - p.bottom[n]) <= 1e-12 * p.bottom[n]
+    assert np.ptp(p.sigma_zz) <= 1e-12 * np.abs(p.sigma_zz).max()
+    assert np.ptp(p.sigma_xz) <= 1e-12 * np.abs(p.sigma_zz).max()
+    assert np.all(p.P > 0) and p.physical
+    # Residual: integrate the ODE independently (DOP853) over a short
+    # stretch from a mesh point and compare with the collocation solution.
+    act = np.flatnonzero(st.vz != 0)
+    lat = np.array(st.lateral, dtype=int)
+
+    def full(y):
+        P = np.zeros(6)
+        P[act] = y
+        for l in lat:
+            P[l] = (P[(l + 1) % 6] + P[(l - 1) % 6]
+                    + P[(l + 1) % 6] * P[(l - 1) % 6]) / (
+                1 + P[(l + 2) % 6] + P[(l - 2) % 6])
+        return P
+
+    def f(z, y):
+        return boltzmann(full(y))[act] / st.vz[act]
+
+    for z0 in (0.5 * p.depth, 0.1 * p.depth):
+        z1 = z0 + 0.25
+        ivp = solve_ivp(f, (z0, z1), p(z0)[act, 0], method="DOP853",
+                        rtol=1e-13, atol=1e-13)
+        ref = ivp.y[:, -1]
+        err = np.max(np.abs(p(z1)[act, 0] - ref) / ref)
+        assert err < 1e-8, (z0, err)
+    return p
+
+
+def _near_fixed_point(P, tol):
+    R = boltzmann(P)
+    return np.max(np.abs(R)) < tol * np.max(P)
+
+
+def test_fig_solnv():
+    p = _check_bvp(slab("vertical", SOLNV_TOP, SOLNV_BOT, 10.0))
+    z, P = p.z, p.P
+    # x -> -x symmetric (P1 = P5, P2 = P4) and z -> d - z symmetric.
+    assert np.allclose(P[1], P[5], rtol=1e-12) and np.allclose(P[2], P[4])
+    mirror = p.at(10.0 - z).P[[3, 2, 1, 0, 5, 4]]
+    assert np.allclose(mirror, P, rtol=1e-12)
+    # Plateaus at fixed points (P_n P_n+3 = 1) between boundary layers and
+    # the transition; sigma_xx bump in the middle.
+    q = p.at([0.0, 1.0, 5.0])
+    assert _near_fixed_point(q.P[:, 1], 1e-4)
+    assert abs(q.P[0, 1] * q.P[3, 1] - 1) < 1e-3
+    assert np.max(np.abs(q.P[:, 0] - q.P[:, 1])) > 0.3      # top layer
+    assert q.sigma_xx[2] > q.sigma_xx[1] + 0.5
+    assert not _near_fixed_point(q.P[:, 0], 1e-2)
+
+
+def test_fig_solnv_deep():
+    p = _check_bvp(slab("vertical", SOLNV_TOP, SOLNV_BOT, 100.0))
+    q = p.at([25.0, 50.0])
+    assert _near_fixed_point(q.P[:, 0], 1e-8)
+    assert q.sigma_xx[1] > q.sigma_xx[0] + 0.5
+
+
+def test_bvp_matches_closed_form():
+    p = slab("horizontal", 3.0, 3.0, 10.0, method="bvp")
+    _check_bvp(p)
+    ref = slab("horizontal", 3.0, 3.0, 10.0, z=p.z)
+    err = np.max(np.abs(p.P - ref.P) / ref.P)
+    assert err <= p.error_estimate
+    assert err < 1e-9
+    q = slab("horizontal", 0.5, 2.0, 6.0, method="bvp")
+    ref = slab("horizontal", 0.5, 2.0, 6.0, z=q.z)
+    assert np.max(np.abs(q.P - ref.P) / ref.P) <= q.error_estimate
+
+
+def test_horizontal_asymmetric_and_rotated():
+    p = _check_bvp(slab("horizontal", {0: 3.0, 1: 1.0}, {3: 2.0, 4: 0.5}, 8.0))
+    assert p.G is None and p.kind is None
+    R = boltzmann(p.P)
+    assert np.max(np.abs(R[[2, 5]])) < 1e-12 * p.P.max()
+    assert abs(p.sigma_xz[0]) > 1e-3                     # sheared
+    r = _check_bvp(slab(-0.3, 2.0, 1.5, 6.0))
+    assert r.star == Star(-0.3)
+
+
+def test_at_and_call():
+    p = slab("horizontal", 3.0, 0.5, 7.0)
+    z = np.array([0.0, 1.0, 3.5, 7.0])
+    q = p.at(z)
+    assert np.array_equal(q.z, z) and q.G == p.G
+    assert np.array_equal(q.P, slab("horizontal", 3.0, 0.5, 7.0, z=z).P)
+    assert np.array_equal(p(z), q.P)
+    assert p(2.0).shape == (6, 1)
+    v = slab("vertical", SOLNV_TOP, SOLNV_BOT, 3.0)
+    assert np.allclose(v.at(v.z).P, v.P, rtol=1e-14)
+    assert dfcn.slab is slab and dfcn.SlabProfile is SlabProfile
+
+
+# --- bad input --------------------------------------------------------------
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(top=-1.0), "top"),
+    (dict(top=float("nan")), "top"),
+    (dict(bottom=float("inf")), "bottom"),
+    (dict(bottom=1e101), "bottom"),
+    (dict(top="x"), "top"),
+    (dict(top={0: 1.0}), "missing"),
+    (dict(top={0: 1.0, 1: 1.0, 3: 1.0}), "direction 3"),
+    (dict(bottom={3: 1.0, 4: -2.0}), r"bottom\[4\]"),
+    (dict(top={0.0: 1.0, 1: 1.0}), "integers"),
+    (dict(depth=0.0), "depth"),
+    (dict(depth=-1.0), "depth"),
+    (dict(depth=float("nan")), "depth"),
+    (dict(depth=float("inf")), "depth"),
+    (dict(star="diagonal"), "orientation"),
+    (dict(star=0.5), "orientation"),
+    (dict(z=[0.0, 11.0]), "z must lie"),
+    (dict(z=[-0.1]), "z must lie"),
+    (dict(z=[float("nan")]), "z"),
+    (dict(tol=0.0), "tol"),
+    (dict(method="shooting"), "method"),
+    (dict(top={0: 1.0, 1: 2.0}, method="closed"), "method='closed'"),
+    (dict(fusion="yes"), "fusion"),
+])
+def test_bad_input(kw, match):
+    args = dict(star="horizontal", top=1.0, bottom=1.0, depth=10.0)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        slab(args.pop("star"), args.pop("top"), args.pop("bottom"),
+             args.pop("depth"), **args)
+
+
+def test_bad_input_at():
+    p = slab("horizontal", 1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match="z must lie"):
+        p.at([4.0])
+    with pytest.raises(ValueError, match="z must lie"):
+        p(-1.0)
+    with pytest.raises(ValueError, match="direction 0"):
+        slab("vertical", {0: 1.0, 1: 1.0, 5: 1.0}, {0: 1.0, 2: 1.0, 4: 1.0}, 1)
+
+
+# --- property-based sweep ---------------------------------------------------
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_dens = st.one_of(
+    st.floats(-8, 8).map(lambda e: 10.0 ** e),
+    st.floats(-1e-6, 1e-6).map(lambda e: 1.0 + e),
+    st.sampled_from([0.0, 1.0, 0.5, 2.0]))
+_depth = st.floats(-4, 4).map(lambda e: 10.0 ** e)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=_dens, b=_dens, d=_depth)
+def test_random_data_invariants_and_mpmath(a, b, d):
+    p = slab("horizontal", a, b, d)
+    assert np.all(np.isfinite(p.P)) and np.all(p.P >= 0) and p.converged
+    assert p.P[1, 0] == a and p.P[3, -1] == b
+    if p.G > 0:      # exact but for the boundary points (phase rounding)
+        assert np.ptp(p.sigma_zz) <= max(16 * EPS, p.error_estimate) * \
+            p.sigma_zz[0]
+        assert np.ptp(p.sigma_zz[1:-1]) <= 16 * EPS * p.sigma_zz[0]
+    if p.branch in ("tanh", "coth", "tan") and (p.G * p.G - 4) ** 2 > 1e-20:
+        _compare_mp(a, b, d, nz=5)
+
+
+def test_bvp_small_and_zero_data_follow_positive_branch():
+    """The homotopy from P = 1 finds the positive solution for small data
+    (continuation in depth from small data can land on a negative one)."""
+    for a in (1e-6, 1e-3, 0.1):
+        p = slab("horizontal", a, a, 5.0, method="bvp")
+        ref = slab("horizontal", a, a, 5.0, z=p.z)
+        assert p.converged and p.physical
+        assert np.max(np.abs(p.P - ref.P) / ref.P) <= max(p.error_estimate,
+                                                          1e-12)
+    z = slab("horizontal", 0.0, 0.0, 0.5, method="bvp")
+    assert np.all(z.P == 0) and z.physical and z.error_estimate == 0.0
+    s = slab("horizontal", 0.0, 0.0, 5.0, method="bvp")
+    ref = slab("horizontal", 0.0, 0.0, 5.0, z=s.z)
+    assert np.max(np.abs(s.P - ref.P)) <= 1e-9 * ref.G
+
+
+def test_bvp_failure_is_flagged(monkeypatch):
+    import sys
+    mod = sys.modules["dfcn.slab"]       # dfcn.slab is the function
+    real = mod.solve_bvp
+
+    def failing(*args, **kw):
+        res = real(*args, **kw)
+        if kw.get("tol", 1.0) < 1e-9:
+            res.status, res.message = 1, "The maximum number of mesh nodes"
+        return res
+
+    monkeypatch.setattr(mod, "solve_bvp", failing)
+    p = slab("vertical", SOLNV_TOP, SOLNV_BOT, 4.0)
+    assert not p.converged and p.error_estimate == math.inf
+    assert "did not converge" in p.message
+    assert np.all(np.isfinite(p.P))
