@@ -23,15 +23,13 @@ functions, the modules stay reachable as ``dfcn.slab`` only through
 
 __version__ = "0.1.0"
 
-_MODULES = {"star", "fixed", "slab", "phase", "spectrum", "response",
-            "nfold", "icosa"}
-
-
 def __getattr__(name):
+    # The public names are the re-exported functions and classes below;
+    # __all__ is derived from them so that it cannot drift.
     if name == "__all__":
         return sorted(k for k, v in globals().items()
-                      if not k.startswith("_") and k not in _MODULES
-                      and getattr(v, "__module__", "").startswith("dfcn"))
+                      if not k.startswith("_") and callable(v)
+                      and getattr(v, "__module__", "").startswith("dfcn."))
     raise AttributeError(f"module 'dfcn' has no attribute {name!r}")
 
 
