@@ -147,5 +147,12 @@ def test_direction_axis_must_come_first(func):
 
 def test_public_api_is_exported():
     for name in ("Star", "boltzmann", "boltzmann_jacobian", "stress",
-                 "fixed_point", "poisson_ratios"):
+                 "fixed_point", "poisson_ratios", "slab", "phase_portrait",
+                 "spectrum", "low_q", "GaussianLoad", "response", "flamant",
+                 "asymptotic_response"):
         assert name in dfcn.__all__
+    # The functions named like their modules are the functions.
+    import types
+    for name in ("slab", "spectrum", "response"):
+        assert callable(getattr(dfcn, name))
+        assert not isinstance(getattr(dfcn, name), types.ModuleType)
