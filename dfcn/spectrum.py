@@ -36,7 +36,9 @@ a slow root is not swamped by the rounding of ``i c q``.  The odd moments in
 ``W S U`` and ``W C U``, which vanish at the isotropic point, are summed over
 ``P_n - 1 = expm1(ln P_n)``.
 
-The roots are first computed by a batched ``numpy.linalg.eig`` of ``M(q)``
+Accurate path (``_roots``; used by ``decaying_modes``, and by ``spectrum``
+for the rows the fast path does not trust).  The roots are computed by a
+batched ``numpy.linalg.eig`` of ``M(q)``
 (of a real similar matrix when the fixed point is mirror symmetric, which
 also makes conjugate pairs exact).  Roots that plain eig cannot resolve to
 full relative accuracy (absolute error ``~ eps ||M||`` against a small modulus
@@ -48,6 +50,38 @@ The slow pair is seeded with the low-q series ``i c_j q + mu_j q^2`` where
 that is accurate.  All of it is batched over ``q`` (no Python loop over
 wavenumbers).
 
+Fast path (``spectrum``).  With ``s = i q``, ``f = sum_ab A_ab s^a kappa^b``
+is a real polynomial of total degree 6 whose coefficients depend only on
+the fixed point.  They are computed once (cached) from the block form:
+``det(L) det(R) f = det B(s, kappa)`` with ``B = L (J - s S - kappa C) R``
+linear in ``(s, kappa)``, expanded over its 720 permutation terms, so that
+every coefficient is a plain sum of products of the blocks: the force
+balance zeros (no terms of degree 0 and 1) are exact and the
+``O((p - 1)^2)`` quadratic part keeps full relative accuracy (its pencil
+gives ``c`` of Eq. hab / Eq. vab to 1e-12 at ``p = 1 + 1e-6``); the sums
+of the moduli of the terms are kept as a rounding scale.  For mirror
+symmetric points the odd powers of ``s`` vanish, the monic ``kappa``
+coefficients are real, conjugate pairs stay exact through Newton, and in
+every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
+pair at full relative accuracy as ``q -> 0``.  The sorted ``|q|`` are
+solved in levels: anchors (every 256th point) by the companion matrices
+and Newton; each finer level (stride / 8) from its nearer coarser point by
+``kappa + kappa' dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps,
+vectorised Horner on ``(k, nq)`` arrays.  A row is trusted only if Newton
+converged (correction at rounding level, or the quadratic estimate
+``r_n^(3/2) / r_(n-1)`` of the remaining error below eps), the product of
+its roots is ``(-1)^k e_0`` (no root found twice) and the rounding bound
+``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of every root is
+below 3e-13; the others (collisions of two real roots, near-double roots,
+close pairs of large roots, where the polynomial is worse conditioned than
+``M``) go to the accurate path, as do ``q = 0`` and ``|q| > 1e15``; if more
+than half of the anchors fail, all rows do.  Of 1e4 wavenumbers (``q`` in
+``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6% fall back for
+``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the horizontal star at
+``p >~ 100`` (nearly degenerate pairs of fast roots, relative separation
+``~ 1/P``) and the vertical one at ``p >~ 10`` mostly, or entirely, fall
+back, and then cost what the accurate path costs.
+
 Accuracy (tests, against 40-digit mpmath): relative error of every root
 below 1e-11 for ``p`` in ``[1 + 1e-6, 1e3]``, ``q`` in ``[1e-8, 1e3]``, all
 orientations and general fixed points; the real part ``-D q^2`` of the slow
@@ -55,11 +89,19 @@ pair keeps ~1e-11 relative accuracy down to ``q = 1e-10`` (plain eig loses
 its sign there for ``p >~ 1e3``).  The worst case,
 ``p = 1 + 1e-6`` at ``q ~ 1e-3`` (a near-double root), is ~2e-12, the
 inherent conditioning: changing ``p`` by one ulp moves those roots by 6e-13.
+The fast path agrees with the accurate path to 1e-12 (typically 1e-14) on
+dense grids (``p`` from 0.5 to 1e3, rotated star, tilted fixed point);
+near the isotropic point they differ by up to 1.3e-12 (horizontal star,
+``p = 1.001``, ``q ~ 0.17``) and there the fast path is the one within
+1e-14 of mpmath: plain eig of ``M`` is 1.3e-12 off.
 
-Speed: the batched LAPACK eig dominates; ``spectrum`` costs 1 - 2 times a
-batched ``eigvals`` and about the same as a Python loop of ``eig`` (which at
-``q = 1e-8`` is wrong in the 8th digit of the slow pair and in the sign of its
-real part for ``p >~ 1e3``).
+Speed: the accurate path costs 1 - 2 times a batched LAPACK ``eigvals``,
+about the same as a Python loop of ``eigvals`` (which at ``q = 1e-8`` is
+wrong in the 8th digit of the slow pair and in the sign of its real part
+for ``p >~ 1e3``).  The fast path costs about 1 - 2 microseconds per
+wavenumber: for 1e4 wavenumbers at ``p = 3`` it is 10 - 18 times faster
+than the loop on a loaded 2-core machine (see the report of the benchmark
+engineer for the measured ratios).
 
 Low-q theory (``low_q``)
 -------------------------
@@ -114,6 +156,7 @@ Findings (computed, not quoted)
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
@@ -416,9 +459,9 @@ def _symmetrise_pairs(kappa):
 
 
 def _sort_rows(kappa):
-    """Sort each row by real part, ties by imaginary part."""
-    order = np.lexsort((kappa.imag, kappa.real), axis=-1)
-    return np.take_along_axis(kappa, order, axis=1)
+    """Sort each row by real part, ties by imaginary part (NumPy's order of
+    complex numbers)."""
+    return np.sort(kappa, axis=1)
 
 
 def _eig_rows(fp, df, q, *, vectors):
@@ -575,6 +618,353 @@ def _normalise(vec):
     return vec * (np.abs(ph) / ph)
 
 
+# --------------------------------------------------------------------------
+# Fast path: the characteristic polynomial, continuation in q, Newton
+# --------------------------------------------------------------------------
+
+_PERMS = np.array(list(itertools.permutations(range(6))))
+_PERM_SIGN = np.round(np.linalg.det(np.eye(6)[_PERMS]))
+_IPOW = 1j ** np.arange(7)
+_LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
+_LEVEL_RATIO = 8     # stride ratio of successive continuation levels
+_COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
+_Q_FAST = 1e15       # larger |q| go to the accurate path (q^6 range)
+
+
+@lru_cache(maxsize=256)
+def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
+    """Coefficients ``A[a, b]`` of ``f = sum A[a, b] s^a kappa^b``,
+    ``s = i q``, and the sums ``Aabs`` of the moduli of their terms."""
+    P = np.frombuffer(P_bytes)
+    dP = np.expm1(np.frombuffer(logP_bytes))
+    vz, vx = star.vz, star.vx
+    V = np.stack([vz, vx], axis=1)                   # (6, 2)
+    W, U = V.T, P[:, None] * V
+    E, F = null_space(W).T, null_space(U.T)
+    L, R = np.vstack([W, E]), np.hstack([U, F])
+    # B(s, kappa) = L (J - s S - kappa C) R = B0 + s Bs + kappa Bk with the
+    # force-balance zeros exact and the odd moments W S U, W C U from P - 1.
+    B0 = np.zeros((6, 6))
+    B0[2:, 2:] = E @ boltzmann_jacobian(P) @ F
+    Bs, Bk = -(L * vx) @ R, -(L * vz) @ R
+    Bs[:2, :2] = -((W * (dP * vx)) @ V)
+    Bk[:2, :2] = -((W * (dP * vz)) @ V)
+    # det B by its 720 permutation terms, each a product of six linear
+    # polynomials: every coefficient is a plain sum of products (no
+    # cancellation against the O(1) blocks where force balance and the
+    # small moments make a coefficient small).  Row 1 carries |terms|.
+    res = np.zeros((2, _PERMS.shape[0], 7, 7))
+    res[0, :, 0, 0] = _PERM_SIGN
+    res[1, :, 0, 0] = 1.0
+    for i in range(6):
+        col = _PERMS[:, i]
+        c = np.stack([B[i, col] for B in (B0, Bs, Bk)])[:, None, :, None,
+                                                        None]
+        c = np.concatenate([c, np.abs(c)], axis=1)
+        new = res * c[0]
+        new[:, :, 1:, :] += res[:, :, :-1, :] * c[1]
+        new[:, :, :, 1:] += res[:, :, :, :-1] * c[2]
+        res = new
+    norm = np.linalg.det(L) * np.linalg.det(R)
+    kdeg = int(np.count_nonzero(vz))
+    A = res[0].sum(axis=0)[:, :kdeg + 1] / norm
+    Aabs = res[1].sum(axis=0)[:, :kdeg + 1] / abs(norm)
+    A[np.add.outer(np.arange(7), np.arange(kdeg + 1)) > 6] = 0.0
+    if symmetric:
+        A[1::2] = 0.0        # f(kappa, -q) = f(kappa, q): even in s
+    A.setflags(write=False)
+    Aabs.setflags(write=False)
+    return A, Aabs
+
+
+def _bivariate(fp):
+    sym = _is_mirror_symmetric(fp)
+    P, logP = fp.P, fp.log_P
+    if sym:
+        mir = list(fp.star.mirror)
+        P = 0.5 * (P + P[mir])
+        logP = 0.5 * (logP + logP[mir])
+    return _bivariate_cached(fp.star, np.ascontiguousarray(P).tobytes(),
+                             np.ascontiguousarray(logP).tobytes(), sym)
+
+
+def _monic(A, Aabs, q, *, derivative=False):
+    """Monic coefficients ``e_j(q)`` (k, n) and the bound (k+1, n) of the
+    moduli of their terms; with ``derivative``, ``d e_j / d q`` instead."""
+    k = A.shape[1] - 1
+    Q = np.empty((7, q.size))
+    Q[0] = 1.0
+    for a in range(1, 7):
+        np.multiply(Q[a - 1], q, out=Q[a])
+    Ai = A.T * _IPOW                     # (k+1, 7): c_j = sum_a Ai q^a
+    c = np.empty((k + 1, q.size), dtype=complex)
+    c.real = np.ascontiguousarray(Ai.real) @ Q   # exact zeros keep the
+    c.imag = np.ascontiguousarray(Ai.imag) @ Q   # parity in s = i q
+    e = c[:k] / c[k]
+    if not derivative:
+        ck = np.sqrt(c[k].real ** 2 + c[k].imag ** 2)
+        return e, (Aabs.T @ Q) / ck
+    Ad = Ai[:, 1:] * np.arange(1, 7)
+    dc = np.empty((k + 1, q.size), dtype=complex)
+    dc.real = np.ascontiguousarray(Ad.real) @ Q[:6]
+    dc.imag = np.ascontiguousarray(Ad.imag) @ Q[:6]
+    return e, (dc[:k] - e * dc[k]) / c[k]
+
+
+def _horner(e, z, p=None, d=None):
+    """``g(z)``, ``g'(z)`` of ``g = z^k + sum_j e_j z^j``; z (k, n).
+
+    ``p`` and ``d`` are optional output buffers.
+    """
+    k = e.shape[0]
+    p = np.add(z, e[k - 1], out=p)
+    if d is None:
+        d = np.ones_like(z)
+    else:
+        d.fill(1.0)
+    for j in range(k - 2, -1, -1):
+        d *= z
+        d += p
+        p *= z
+        p += e[j]
+    return p, d
+
+
+def _workspace(k, n):
+    """Buffers for :func:`_newton`."""
+    return tuple(np.empty((k, n), dtype=t) for t in (complex,) * 3
+                 + (float,) * 3)
+
+
+def _newton(e, z, *, blind=2, extra=3, work=None):
+    """Newton iteration on all ``k`` roots of every column of ``z``.
+
+    A root has converged once its relative correction ``r = |w / z|^2``
+    is at rounding level (``4 eps``), or once the quadratic-convergence
+    estimate ``r_n^(3/2) / r_(n-1)`` of its remaining error is below
+    ``eps^2``; a column stops when all its roots have.  The first ``blind``
+    steps are taken by every column (no bookkeeping), at most ``extra``
+    more by the others (a column still moving then is close to a multiple
+    root, for the accurate path).  ``work``: optional buffers (three
+    complex, three real, shape (k, >= n)).  Returns the roots (``z`` is
+    overwritten), ``|g'|^2`` at them and a flag per column.
+    """
+    n = z.shape[1]
+    ok = np.zeros(n, dtype=bool)
+    d2 = np.zeros(z.shape)
+    eps2 = _EPS * _EPS
+    ids, za, ea = np.arange(n), z, e
+    conv = np.zeros(z.shape, dtype=bool)
+    if work is None:
+        work = _workspace(*z.shape)
+    p, d, w, r, prev, tmp = (b[:, :n] for b in work)
+    have_prev = False
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for it in range(blind + extra):
+            _horner(ea, za, p, d)
+            np.divide(p, d, out=w)
+            za -= w
+            if it < blind - 2:
+                continue
+            r, prev = prev, r
+            have_prev = it > blind - 2 and it > 0
+            np.divide(w, za, out=w)
+            np.multiply(w.real, w.real, out=r)
+            np.multiply(w.imag, w.imag, out=tmp)
+            r += tmp
+            if it < blind - 1:
+                continue
+            conv |= r <= 16 * eps2
+            if have_prev:
+                np.multiply(r, r, out=tmp)
+                tmp *= r
+                prev *= prev
+                prev *= eps2
+                conv |= (r <= 1e-14) & (tmp <= prev)
+            done = conv.all(axis=0)
+            if not done.any():
+                continue
+            # Store every active column (the unfinished ones are
+            # overwritten when they finish; NaN ones never do).
+            if za is not z:
+                z[:, ids] = za
+            d2[:, ids] = d.real * d.real + d.imag * d.imag
+            ok[ids[done]] = True
+            keep = ~done
+            if not keep.any():
+                break
+            if keep.sum() < 0.5 * keep.size:
+                ids, za, ea, r, conv = (ids[keep], za[:, keep], ea[:, keep],
+                                        r[:, keep], conv[:, keep])
+                m = ids.size
+                p, d, w = (b[:, :m] for b in work[:3])
+                prev, tmp = work[4][:, :m], work[5][:, :m]
+    return z, d2, ok
+
+
+def _trusted(e, habs, z, d2):
+    """Columns whose roots are the full set (Vieta's product), and
+    of those, the ones whose rounding bound ``eps sum_j |e_j| |z|^j / (|z|
+    |g'(z)|)`` is below ``_COND_MAX`` for every root."""
+    k = z.shape[0]
+    az = np.sqrt(z.real * z.real + z.imag * z.imag)
+    good = (np.abs(np.prod(z, axis=0) - (-1) ** k * e[0])
+            <= 1e-10 * np.abs(e[0]))
+    h = habs[k] * az
+    for j in range(k - 1, 0, -1):
+        h += habs[j]
+        h *= az
+    h += habs[0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        h *= _EPS / _COND_MAX
+        cond_ok = (h * h <= az * az * d2).all(axis=0)
+    return good, good & cond_ok
+
+
+def _root_slope(e, de, z):
+    """``d kappa / d q = -g_q / g_kappa`` at the roots ``z`` (k, n)."""
+    k = z.shape[0]
+    _, d = _horner(e, z)
+    gq = de[k - 1] + np.zeros_like(z)
+    for j in range(k - 2, -1, -1):
+        gq *= z
+        gq += de[j]
+    return -gq / d
+
+
+def _anchors(fp, e, habs, q):
+    """Roots (k, m) from the companion matrices of ``g``, Newton-polished;
+    points that fail the checks of :func:`_trusted` use the accurate path.
+    Also returns the fraction of those."""
+    k, m = e.shape
+    comp = np.zeros((m, k, k), dtype=complex)
+    comp[:, 0, :] = -e[::-1].T
+    comp[:, np.arange(1, k), np.arange(k - 1)] = 1.0
+    if np.all(e.imag == 0):
+        # Real coefficients (mirror-symmetric fixed point): exact
+        # conjugate pairs and exactly real roots, kept by Newton.
+        z = np.linalg.eigvals(comp.real).T.astype(complex)
+    else:
+        z = np.linalg.eigvals(comp).T
+    z, d2, ok = _newton(e, z, blind=0, extra=8)
+    _, trusted = _trusted(e, habs, z, d2)
+    redo = np.flatnonzero(~(ok & trusted))
+    if redo.size:
+        z[:, redo] = _roots(fp, q[redo]).T
+    return z, redo.size / m
+
+
+def _continuation(fp, A, Aabs, qs):
+    """Roots (k, n) at the sorted ``qs > 0`` by levels of continuation.
+
+    Level 0 (every ``stride``-th point and the last) comes from
+    :func:`_anchors`; level ``l`` (stride / 8 ** l) is seeded from its
+    nearer neighbour on level ``l - 1`` by ``kappa + kappa' dq`` (or from
+    the other one if that fails) and polished by :func:`_newton`.  Points
+    that fail :func:`_trusted` use the accurate path :func:`_roots`.  The
+    points are stored level after level, so that every level is a
+    contiguous slice.
+    """
+    k = A.shape[1] - 1
+    n = qs.size
+    strides = [max(1, min(_LEVEL0, n // 16))]
+    while strides[-1] > 1:
+        strides.append(max(1, strides[-1] // _LEVEL_RATIO))
+    lev = np.full(n, len(strides) - 1)
+    for lv in range(len(strides) - 1, -1, -1):
+        lev[::strides[lv]] = lv
+    lev[n - 1] = 0
+    perm = np.argsort(lev, kind="stable")      # level-major -> sorted
+    where = np.empty(n, dtype=int)
+    where[perm] = np.arange(n)                 # sorted -> level-major
+    off = np.searchsorted(lev[perm], np.arange(len(strides) + 1))
+    ql = qs[perm]
+    z = np.empty((k, n), dtype=complex)
+    dk = np.empty((k, n), dtype=complex)
+    usable = np.ones(n, dtype=bool)
+    accept = np.ones(n, dtype=bool)
+    e_all, habs_all = _monic(A, Aabs, ql)
+    work = _workspace(k, int(np.max(np.diff(off))))
+    z[:, :off[1]], failed = _anchors(fp, e_all[:, :off[1]],
+                                     habs_all[:, :off[1]], ql[:off[1]])
+    if failed > 0.5:
+        # The polynomial is worse conditioned than M almost everywhere
+        # (close pairs of large roots, p >~ 1e2): use the accurate path.
+        return _roots(fp, qs).T
+    for lv in range(1, len(strides)):
+        par_sl = slice(0, off[lv])
+        e, de = _monic(A, Aabs, ql[par_sl], derivative=True)
+        dk[:, par_sl] = _root_slope(e, de, z[:, par_sl])
+        sl = slice(off[lv], off[lv + 1])
+        i = perm[sl]                                     # sorted indices
+        ps = strides[lv - 1]
+        lo = i - i % ps
+        hi = np.minimum(lo + ps, n - 1)
+        lo, hi = where[lo], where[hi]
+        near_lo = ql[sl] - ql[lo] <= ql[hi] - ql[sl]
+        par = np.where((near_lo & usable[lo]) | ~usable[hi], lo, hi)
+        seed = z[:, par] + dk[:, par] * (ql[sl] - ql[par])
+        zn, d2, ok = _newton(e_all[:, sl], seed, work=work)
+        good, trusted = _trusted(e_all[:, sl], habs_all[:, sl], zn, d2)
+        z[:, sl] = zn
+        usable[sl] = ok & good
+        accept[sl] = ok & trusted
+        # Second try from the other neighbour (e.g. seeds on the wrong side
+        # of a collision of two real roots).
+        retry = ~usable[sl] & usable[np.where(par == lo, hi, lo)]
+        if retry.any():
+            r = np.flatnonzero(retry) + off[lv]
+            alt = np.where(par == lo, hi, lo)[retry]
+            seed = z[:, alt] + dk[:, alt] * (ql[r] - ql[alt])
+            zn, d2, ok = _newton(e_all[:, r], seed, work=work)
+            good, trusted = _trusted(e_all[:, r], habs_all[:, r], zn, d2)
+            z[:, r] = zn
+            usable[r] = ok & good
+            accept[r] = ok & trusted
+        if lv < len(strides) - 1:
+            # Failed points are parents of the next level: fix them now.
+            fix = np.flatnonzero(~usable[sl]) + off[lv]
+            if fix.size:
+                z[:, fix] = _roots(fp, ql[fix]).T
+                usable[fix] = accept[fix] = True
+    redo = np.flatnonzero(~accept)
+    if redo.size:
+        z[:, redo] = _roots(fp, ql[redo]).T
+    out = np.empty_like(z)
+    out[:, perm] = z
+    return out
+
+
+def _roots_fast(fp, q):
+    """All ``k`` roots for real ``q`` (rows, unsorted) by continuation.
+
+    The ``|q|`` are sorted; anchors (every ``_LEVEL0``-th, at least 16 of
+    them) come from the companion matrices of the characteristic
+    polynomial, Newton-polished; each finer level (stride / 8) is seeded by
+    the first-order Taylor step ``kappa + kappa' dq`` from its nearest
+    coarser point and polished by Newton on the polynomial.  Rows that do
+    not converge, whose roots fail Vieta's product (a root found twice), or
+    whose rounding bound exceeds ``_COND_MAX`` (close pairs of large roots,
+    near-double roots) are recomputed by the accurate path :func:`_roots`;
+    so are ``q = 0`` and ``|q| > 1e15``.
+    """
+    A, Aabs = _bivariate(fp)
+    k = A.shape[1] - 1
+    qa = np.abs(q)
+    out = np.empty((q.size, k), dtype=complex)
+    direct = (qa == 0) | (qa > _Q_FAST)
+    if np.any(direct):
+        out[direct] = _roots(fp, qa[direct])
+    pos = np.flatnonzero(~direct)
+    if pos.size:
+        order = pos[np.argsort(qa[pos], kind="stable")]
+        out[order] = _continuation(fp, A, Aabs, qa[order]).T
+    neg = q < 0
+    if np.any(neg):
+        out[neg] = np.conj(out[neg])
+    return out
+
+
 def _q_array(q):
     return real_array("q", np.atleast_1d(q), ndim=1,
                       allowed="(finite real wavenumbers)")
@@ -608,13 +998,16 @@ def spectrum(star, p=None, q=None, *, anisotropy=None, tilt=None):
     from 1e-8 to 1e3 and ``p`` from ``1 + 1e-6`` to 1e3, any orientation
     (tested against mpmath); the real part ``-D q^2`` of the slow pair keeps
     its relative accuracy as ``q -> 0`` (see the module Notes).  At ``q = 0``
-    two roots (four at ``p = 1``) are exactly 0.
+    two roots (four at ``p = 1``) are exactly 0.  Many wavenumbers are
+    solved by continuation in ``q`` on the characteristic polynomial, with
+    every row checked and the untrusted ones recomputed by batched eig and
+    structured Aberth polishing (module Notes, "Fast path").
     """
     if q is None:
         raise ValueError("q (array of real wavenumbers) is required")
     fp = _resolve(star, p, anisotropy, tilt)
     q = _q_array(q)
-    return _sort_rows(_roots(fp, q))
+    return _sort_rows(_roots_fast(fp, q))
 
 
 def decaying_modes(fp, q):

@@ -12,7 +12,8 @@ import pytest
 
 import dfcn
 from dfcn.fixed import fixed_point, poisson_ratios
-from dfcn.spectrum import (DecayingModes, LowQ, decaying_modes, low_q,
+from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
+                           _sort_rows, decaying_modes, low_q,
                            spectrum)
 from dfcn.star import Star
 
@@ -506,3 +507,133 @@ def test_public_api_exported():
     assert dfcn.spectrum is spectrum
     assert dfcn.low_q is low_q
     assert dfcn.decaying_modes is decaying_modes
+
+
+# --------------------------------------------------------------------------
+# Fast path: characteristic polynomial, continuation in q, Newton
+# --------------------------------------------------------------------------
+
+Q_LIN = np.linspace(0.01, 10, 3000)
+Q_LOG = np.logspace(-8, 3, 3000)
+
+
+def _accurate(fp, q):
+    """The accurate path (batched eig + structured Aberth), rows sorted."""
+    return _sort_rows(_roots(fp, np.asarray(q, dtype=float)))
+
+
+def _rel_rows(a, b):
+    return np.max(np.abs(a - b) / np.abs(a), axis=1)
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 3.0), ("vertical", 3.0),
+                                     (-0.3, 2.0), ("vertical", 1 + 1e-6),
+                                     ("horizontal", 1e3), ("vertical", 1e3)])
+def test_characteristic_polynomial_is_the_determinant(star, p):
+    fp = fixed_point(star, p)
+    A, Aabs = _bivariate(fp)
+    k = int(np.count_nonzero(fp.star.vz))
+    assert A.shape == Aabs.shape == (7, k + 1)
+    # force balance: no term of total degree 0 or 1, exactly
+    assert A[0, 0] == A[1, 0] == A[0, 1] == 0.0
+    if fp.star.symmetric:
+        assert np.all(A[1::2] == 0.0)          # even in s = i q
+    rng = np.random.default_rng(7)
+    J = dfcn.boltzmann_jacobian(fp.P)
+    S, C = np.diag(fp.star.vx), np.diag(fp.star.vz)
+    a, b = np.arange(7)[:, None], np.arange(k + 1)[None, :]
+    for _ in range(6):
+        s, kap = rng.normal(size=2) + 1j * rng.normal(size=2)
+        ref = np.linalg.det(J - s * S - kap * C)
+        val = np.sum(A * s ** a * kap ** b)
+        scale = np.sum(Aabs * abs(s) ** a * abs(kap) ** b)
+        assert abs(val - ref) < 1e-12 * scale
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+@pytest.mark.parametrize("p", [1 + 1e-6, 1.001, 3.0, 1e3])
+def test_characteristic_polynomial_small_coefficients(star, p):
+    """The O((p - 1)^2) quadratic part keeps full relative accuracy: its
+    pencil gives c of Eq. hab / Eq. vab (c^2 = -A20 / A02)."""
+    A, _ = _bivariate(fixed_point(star, p))
+    c = np.sqrt(-A[2, 0] / A[0, 2])
+    ref = _hab(p)[1] if star == "horizontal" else _vab(p)[1]
+    assert c == pytest.approx(ref, rel=1e-12)
+
+
+def _fast_cases():
+    for star in STARS:
+        for p in [1.1, 2.0, 3.0, 10.0, 1e3, 0.5]:
+            yield star, dict(p=p)
+        yield star, dict(anisotropy=1.3, tilt=0.4)
+
+
+@pytest.mark.parametrize("star, kw", list(_fast_cases()))
+def test_fast_path_agrees_with_accurate_path(star, kw):
+    fp = fixed_point(star, kw.get("p"), anisotropy=kw.get("anisotropy"),
+                     tilt=kw.get("tilt"))
+    for q in (Q_LIN, Q_LOG):
+        fast = spectrum(star, kw.get("p"), q, anisotropy=kw.get("anisotropy"),
+                        tilt=kw.get("tilt"))
+        assert np.max(_rel_rows(_accurate(fp, q), fast)) < 1e-12, (star, kw)
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+@pytest.mark.parametrize("p", [1 + 1e-6, 1.001])
+def test_fast_path_near_isotropic_point(star, p):
+    """Near p = 1 both paths are within 1e-11; where they differ most, the
+    fast path is the one that matches mpmath (the accurate path's plain eig
+    is 1e-12 off there for the horizontal star)."""
+    fp = fixed_point(star, p)
+    for q in (Q_LIN, Q_LOG):
+        fast = spectrum(star, p, q)
+        diff = _rel_rows(_accurate(fp, q), fast)
+        assert diff.max() < 1e-11
+        worst = np.argsort(diff)[-2:]
+        for i, rr in zip(worst, mp_eigs(fp, q[worst], p=p)):
+            assert _match_error(fast[i], rr) < 1e-12, (q[i], diff[i])
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 1e3), ("vertical", 1e3),
+                                     (-0.3, 1e3), ("vertical", 1 + 1e-6),
+                                     ("horizontal", 1 + 1e-6)])
+def test_fast_path_dense_grid_matches_mpmath(star, p):
+    """Every root 1e-10 relative, and Re kappa of the slow pair far below
+    eps |kappa| (q = 1e-10), inside a dense continuation grid."""
+    fp = fixed_point(star, p)
+    picks = [1e-10] + Q_GRID
+    q = np.sort(np.r_[picks, np.logspace(-10, 3, 2000)])
+    w = spectrum(star, p, q)
+    at = np.searchsorted(q, picks)
+    ref = mp_eigs(fp, picks, p=p)
+    for i, rr in zip(at, ref):
+        assert _match_error(w[i], rr) < 1e-10, (star, p, q[i])
+    row, rr = w[at[0]], ref[0]
+    slow = row[np.argsort(np.abs(row))[:2]]
+    for r in sorted(rr, key=abs)[:2]:
+        got = slow[np.argmin(np.abs(slow - complex(r)))]
+        assert abs(got.real - float(r.real)) < 1e-9 * abs(float(r.real))
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+def test_fast_path_rows_closed_under_conjugation(star):
+    w = spectrum(star, 2.0, Q_LOG)
+    wc = np.conj(w)
+    order = np.lexsort((wc.imag, wc.real), axis=-1)
+    assert np.array_equal(np.take_along_axis(wc, order, axis=1), w)
+
+
+def test_fast_path_permutation_sign_zero_and_huge_q():
+    rng = np.random.default_rng(3)
+    q = np.concatenate([Q_LOG, -Q_LIN, [0.0, 1e16]])
+    perm = rng.permutation(q.size)
+    for star in STARS:
+        w = spectrum(star, 2.5, q)
+        assert np.all(np.isfinite(w))
+        assert np.array_equal(spectrum(star, 2.5, q[perm]), w[perm])
+        neg = spectrum(star, 2.5, -q)
+        nz = q != 0
+        assert np.array_equal(_sort_rows(np.conj(neg[nz])), w[nz])
+        assert np.sum(w[-2] == 0) == 2
+        tail = _accurate(fixed_point(star, 2.5), q[-3:])
+        assert np.max(_rel_rows(tail[[0, 2]], w[[-3, -1]])) < 1e-12
