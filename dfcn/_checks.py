@@ -33,6 +33,9 @@ def real_scalar(name, value, *, low=None, high=None, low_open=False,
         instead of one derived from the bounds.
     """
     rng = allowed or _describe(low, high, low_open, high_open)
+    if isinstance(value, np.ndarray) and value.ndim == 0 \
+            and value.dtype.kind in "iuf":
+        value = value[()]        # a 0-d array is a scalar (np.float64 etc.)
     if isinstance(value, (bool, np.bool_)) or not isinstance(
             value, (numbers.Real, np.floating, np.integer)):
         raise ValueError(f"{name} must be a real number {rng}; got {value!r}")

@@ -32,6 +32,7 @@ here by root finding.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -83,19 +84,62 @@ class FixedPoint:
         return boltzmann(self.P)
 
 
-def _family(star, A, alpha):
-    """Densities (F) and their logs; exact symmetric values where known."""
+def _family(star, A, alpha, name="anisotropy"):
+    """Densities (F) and their logs.
+
+    Refuses densities outside ``e^-700 .. e^700`` (checked on the logs,
+    before ``exp`` can overflow); ``name`` is the parameter blamed.
+    """
     logP = A * np.cos(star.theta - alpha)
+    if np.max(np.abs(logP)) > 700.0:
+        if name == "p":
+            # |ln p| = A |cos(theta_1 - alpha)| at the largest allowed A.
+            c = np.abs(np.cos(star.theta - alpha))
+            bound = f"|ln p| <= {700.0 * c[1] / c.max():.4g}"
+        else:
+            bound = "A |cos(theta_n - tilt)| <= 700"
+        raise ValueError(f"{name} must keep the fixed point's densities "
+                         f"within e^-700 .. e^700 ({bound} for the "
+                         f"{star.name} star); got A = {float(A)!r}")
     return np.exp(logP), logP
 
 
 def _shear_function(star, A, alpha):
-    """sigma_xz / ... : sum_n sin(2 theta_n) exp(A cos(theta_n - alpha))."""
+    """A positive multiple of ``sum_n sin(2 theta_n) exp(A cos(theta_n - alpha))``.
+
+    Only its sign and root in ``alpha`` matter.  For ``A >= 1`` the largest
+    exponent is subtracted (no overflow).  For ``A < 1`` the constant and
+    linear terms of ``exp``, whose sums against ``sin(2 theta_n)`` vanish
+    identically on the 6-fold star, are removed and the rest divided by
+    ``A^2``: ``sum_n sin(2 theta_n) c_n^2 h(A c_n)``, ``h(e) = (e^e - 1 -
+    e)/e^2``, so no cancellation hides the ``O(A^2 alpha)`` signal and the
+    root keeps full accuracy down to ``A -> 0`` (where ``alpha ~ A^2``).
+    """
     s2 = np.sin(2 * star.theta)
     c = np.cos(star.theta - alpha)
-    # Subtract the largest exponent: the sign is all that matters here.
     e = A * c
-    return np.sum(s2 * np.exp(e - e.max()))
+    if A >= 1.0:
+        return np.sum(s2 * np.exp(e - e.max()))
+    return np.sum(s2 * c * c * _expm1_minus_x_over_x2(e))
+
+
+_H_SERIES = 1.0 / np.array([math.factorial(k + 2) for k in range(18)])
+
+
+def _expm1_minus_x_over_x2(e):
+    """``(exp(e) - 1 - e) / e^2`` to rounding for every ``|e| <= 1``.
+
+    Taylor series ``sum_k e^k / (k + 2)!`` (18 terms: truncation
+    ``< 1e-22`` relative) for ``|e| < 1/2``, where the direct form cancels;
+    the direct form beyond.
+    """
+    small = np.abs(e) < 0.5
+    es = np.where(small, 0.0, e)
+    direct = np.where(small, 0.0, (np.expm1(es) - es)
+                      / np.where(small, 1.0, es * es))
+    series = np.polynomial.polynomial.polyval(np.where(small, e, 0.0),
+                                              _H_SERIES)
+    return np.where(small, series, direct)
 
 
 @lru_cache(maxsize=4096)
@@ -107,14 +151,14 @@ def _unsheared_tilt(star, A):
     dominant direction theta_0 = phi shears one way, at the bisector
     phi + pi/6 of theta_0 and theta_1 the pair shears the other way.
     The shear function is even in A, so the same alpha serves A and -A.
+    Near isotropy ``alpha ~ A^2`` (``0.010144 A^2`` at ``phi = -0.3``,
+    30-digit check in the tests); the rescaled shear function keeps it
+    accurate to ~1e-16 absolute for every ``A``.
     """
     A = abs(A)
     if star.symmetric or A == 0.0:
         return 0.0
     lo, hi = star.phi, star.phi + np.pi / 6
-    if A < 1e-6:
-        # sigma_xz ~ (3 A^2 / 4) sin(2 alpha) + O(A^4): root -> 0.
-        return 0.0
     f = lambda al: _shear_function(star, A, al)  # noqa: E731
     flo, fhi = f(lo), f(hi)
     if flo == 0.0:
@@ -123,8 +167,9 @@ def _unsheared_tilt(star, A):
         return hi
     if np.sign(flo) == np.sign(fhi):  # pragma: no cover - guarded by theory
         raise RuntimeError("no unsheared fixed point bracketed; please report")
-    return brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps,
-                  maxiter=200)
+    # xtol far below the root's size (alpha ~ 0.01 A^2 for small A).
+    return brentq(f, lo, hi, xtol=1e-300, rtol=4 * np.finfo(float).eps,
+                  maxiter=500)
 
 
 def _anisotropy_for_p(star, p):
@@ -192,11 +237,8 @@ def fixed_point(star, p=None, *, anisotropy=None, tilt=None):
             alpha = _unsheared_tilt(star, A)
         else:
             alpha = real_scalar("tilt", tilt)
-    P, logP = _family(star, A, alpha)
-    if np.max(np.abs(logP)) > 700.0:
-        raise ValueError("the fixed point's densities must stay within "
-                         "e^-700 .. e^700: need |ln p| <= 700 (anisotropy "
-                         f"A <= ~700); got A = {A!r}")
+    P, logP = _family(star, A, alpha,
+                      "p" if p is not None else "anisotropy")
     if p is not None and star.symmetric:
         # Exact values of the paper's parametrisation.
         P = _exact_symmetric(star, p)
@@ -268,6 +310,8 @@ def poisson_ratios(star, p=None, *, anisotropy=None):
         ``nu1 = 3 r1 / (2 r2 + r1)``, ``nu2 = 3 / (1 + 4 r1)`` with
         ``r_n = p^n + p^-n``.  At the isotropic point both tend to 1 and 1/3.
     """
+    if p is not None and anisotropy is not None:
+        raise ValueError("give either p (> 0) or anisotropy (>= 0), not both")
     fp = fixed_point(star, p) if anisotropy is None else fixed_point(
         star, anisotropy=anisotropy)
     star = fp.star

@@ -628,9 +628,13 @@ def icosa_low_q(fp, *, azimuth=0.0):
     sv = np.linalg.svd(YX, compute_uv=False)
     if sv[-1] < 1e-8 * np.linalg.norm(Y) * np.linalg.norm(X):
         raise ValueError("fp must be a fixed point where the zero eigenvalue "
-                         "of M(0) is semisimple; at this one (e.g. the "
-                         "isotropic point p = 1) it is defective and kappa(q) "
-                         "has no expansion c q + d q^2")
+                         "of M(0) is semisimple; at this one it is defective "
+                         "or numerically too close to it (cond(Y X) = "
+                         f"{sv[0] / sv[-1]:.3g}): the isotropic point p = 1 "
+                         "(and p within ~1e-8 of it), lines such as beta = 0, "
+                         "and very anisotropic points where two slow branches "
+                         "coalesce (p >~ 5e3 on the default line); kappa(q) "
+                         "has no usable expansion c q + d q^2 there")
     Pi = X @ np.linalg.solve(YX, Y)
     G = np.linalg.inv(M0 + Pi) - Pi
     B1 = np.linalg.solve(YX, Y @ M1 @ X)

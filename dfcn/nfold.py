@@ -535,12 +535,17 @@ def _boundary_matrices(modes, depths):
 
 def _solve_slab(modes, depth, top, bottom):
     B = _boundary_matrices(modes, depth)[0]
-    sv = np.linalg.svd(B, compute_uv=False)
+    # Equilibrate the columns first: the secular column grows like d, which
+    # alone would make B look singular in deep slabs.
+    norm = np.linalg.norm(B, axis=0)
+    Bs = B / norm
+    sv = np.linalg.svd(Bs, compute_uv=False)
     if sv[-1] <= 1e-13 * sv[0]:
         raise ValueError(f"depth = {depth!r} is a critical depth of the "
                          f"n = {modes.star.n} linear slab: the two-point "
                          "problem has no solution there")
-    a = np.linalg.solve(B, np.concatenate([top, bottom]).astype(complex))
+    a = np.linalg.solve(Bs, np.concatenate([top, bottom]).astype(complex))
+    a = a / norm
     return NFoldSlab(star=modes.star, depth=depth, top=top, bottom=bottom,
                      modes=modes, amplitudes=a)
 
@@ -564,7 +569,7 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     star : int or NFoldStar
         ``n`` or a star from :func:`nfold_star`.
     depth : float
-        Slab thickness ``d > 0`` in splitting lengths.
+        Slab thickness ``d`` in ``(0, 1e15]`` splitting lengths.
     top : array_like
         ``F_j(0) >= 0`` for the downward directions ``star.top`` (``c_j > 0``,
         in increasing ``j``).
@@ -593,8 +598,9 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     densities at each face) fix the ``n`` amplitudes.
     """
     star = _as_nfold(star, splittings)
-    depth = real_scalar("depth", depth, low=0.0, low_open=True,
-                        allowed="> 0 (slab thickness in splitting lengths)")
+    depth = real_scalar("depth", depth, low=0.0, high=1e15, low_open=True,
+                        allowed="in (0, 1e15] (slab thickness in splitting "
+                                "lengths)")
     top = _load(star, "top", top, star.top)
     bottom = _load(star, "bottom", bottom, star.bottom)
     return _solve_slab(nfold_modes(star), depth, top, bottom)

@@ -104,6 +104,17 @@ class PhasePortrait:
         return np.stack([profile.P[1], profile.P[3]])
 
 
+def _default_levels(g_max, most=40):
+    """Levels ``step, 2 step, ... < g_max``: ``step = 0.5`` or the smallest
+    1-2-5 step giving at most ``most`` levels."""
+    step = 0.5
+    if g_max / step > most:
+        e = 10.0 ** np.floor(np.log10(g_max / most))
+        step = next(m * e for m in (1.0, 2.0, 5.0, 10.0)
+                    if g_max / (m * e) <= most)
+    return np.arange(step, g_max, step)
+
+
 def phase_portrait(*, p1_max=4.0, p3_max=4.0, G=None, depth=2.0,
                    n_fixed=200, n_region=160):
     """The phase portrait of Eq. hp13 in the ``P1``-``P3`` plane (Fig. traj).
@@ -115,7 +126,9 @@ def phase_portrait(*, p1_max=4.0, p3_max=4.0, G=None, depth=2.0,
         fixed point ``(1, 1)`` is inside).
     G : array_like, optional
         Values of ``P1 + P3`` of the trajectories drawn; default every 0.5
-        up to ``p1_max + p3_max``, plus ``G = 2``.
+        up to ``p1_max + p3_max``, plus ``G = 2`` (for windows with
+        ``p1_max + p3_max > 20`` a coarser step 1, 2 or 5 times a power of
+        ten, so that at most 40 lines are drawn).
     depth : float, keyword-only
         Slab depth for the admissible regions (``> 0``); deeper slabs make
         the sliver thinner.
@@ -140,7 +153,7 @@ def phase_portrait(*, p1_max=4.0, p3_max=4.0, G=None, depth=2.0,
             raise ValueError(f"{name} must be an integer in [8, 100000]; "
                              f"got {n!r}")
     if G is None:
-        G = np.union1d(np.arange(0.5, p1_max + p3_max, 0.5), [2.0])
+        G = np.union1d(_default_levels(p1_max + p3_max), [2.0])
     G = np.atleast_1d(np.asarray(G, dtype=float))
     if G.ndim != 1 or not np.all(np.isfinite(G)) or np.any(G <= 0.0):
         raise ValueError("G must be a 1-D array of finite values > 0")

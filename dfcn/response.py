@@ -102,7 +102,8 @@ from scipy import fft as sp_fft
 from ._checks import real_array, real_scalar
 from .fixed import FixedPoint, fixed_point
 from .linear import fourier_operator
-from .spectrum import decaying_modes, low_q
+from .slab import _two_product
+from .spectrum import check_conditioning, decaying_modes, low_q
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
@@ -110,7 +111,6 @@ __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
            "SlowBranches", "slow_branches"]
 
 _EPS = np.finfo(float).eps
-_MAX_LOG_RATIO = math.log(1e16)   # ln(max P / min P) allowed (see _fixed)
 _RTOL_RANGE = (1e-12, 1e-1)
 _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth
 _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
@@ -314,25 +314,14 @@ def _fixed(star, p, anisotropy, tilt, *, check=True):
                 "dominate and the slow branches grow with depth, so no "
                 "decaying response exists")
         fp = fixed_point(star, p)
-        if check and np.ptp(fp.log_P) > _MAX_LOG_RATIO * (1 + 1e-12):
-            raise ValueError(
-                f"p = {p!r} is too anisotropic: the density ratio max P / "
-                f"min P must stay <= 1e16 (p <= 1e8 for the "
-                "horizontal star, p <= 1e4 for the vertical one), beyond which "
-                "double precision loses the diffusion constant D ~ p^-2")
-        return fp
+        return check_conditioning(fp) if check else fp
     if p is not None:
         raise ValueError("give either p or anisotropy (and tilt), not both")
     fp = fixed_point(star, anisotropy=anisotropy, tilt=tilt)
     if check and fp.anisotropy == 0.0:
         raise ValueError("anisotropy must be > 0: A = 0 is the isotropic "
                          "fixed point (D infinite, see p = 1)")
-    if check and np.ptp(fp.log_P) > _MAX_LOG_RATIO * (1 + 1e-12):
-        raise ValueError(
-            "anisotropy is too large: the density ratio max P / min P must "
-            f"stay <= 1e16 (A <= {_MAX_LOG_RATIO / 2:.4g}); got "
-            f"A = {fp.anisotropy!r}")
-    return fp
+    return check_conditioning(fp) if check else fp
 
 
 # ---------------------------------------------------------------------------
@@ -719,15 +708,7 @@ def _chirp(t, k):
     of the phase: ``t k^2`` is formed exactly as a double-double (Dekker) and
     reduced modulo ``2 pi`` before the exponential."""
     K = (k.astype(float)) ** 2                       # exact below 2^53
-    split = 134217729.0                              # 2^27 + 1
-    c = split * t
-    t_hi = c - (c - t)
-    t_lo = t - t_hi
-    c = split * K
-    K_hi = c - (c - K)
-    K_lo = K - K_hi
-    p = t * K
-    err = ((t_hi * K_hi - p) + t_hi * K_lo + t_lo * K_hi) + t_lo * K_lo
+    p, err = _two_product(t, K)
     nq = np.rint(p / (2 * math.pi))
     r = ((p - nq * _C1) - nq * _C2) - nq * _C3 + err
     return np.exp(1j * r)
@@ -862,9 +843,16 @@ def flamant(x, z, force=1.0, *, force_x=0.0):
     x = real_array("x", x, min_size=1)
     z = real_array("z", z, low=0.0, low_open=True, allowed="> 0", min_size=1)
     x, z = np.broadcast_arrays(x, z)
-    r2 = x * x + z * z
-    radial = (2 / np.pi) * (force * z + force_x * x) / (r2 * r2)
-    return radial * z * z, radial * x * x, radial * x * z
+    # Unit vector and 1/r separately: no r^4 to overflow or underflow.
+    r = np.hypot(x, z)
+    cx, cz = x / r, z / r
+    with np.errstate(over="ignore"):
+        radial = (2 / np.pi) * (force * cz + force_x * cx) / r
+    if not np.all(np.isfinite(radial)):
+        raise ValueError("x, z must not be so close to the origin that the "
+                         "Flamant stress ~ force / r overflows (need r > "
+                         f"~1e-300 |force|); got min r = {r.min():g}")
+    return radial * cz * cz, radial * cx * cx, radial * cx * cz
 
 
 class AsymptoticResponse(NamedTuple):

@@ -39,9 +39,15 @@ the atanh form ``ln ratio = log1p(2 gamma Y/(X - gamma Y))`` near ``G = 2``
 in the coth branch, and ``G = 2 cos(theta)`` / ``G = 2 sin(phi)`` with
 ``k g d = atan2(g Y, X)`` (``X = u0 u1 + g^2``, ``Y = G - a - b``,
 ``u0 = a - G/2``, ``u1 = G/2 - b``) in the tan branch.  ``a b - 1``,
-``a - 1``, ``2 - a - b`` and ``M - m`` are computed exactly (rational
-arithmetic) and rounded once, so ``B = 1 +- 1e-9`` and ``G = 2 +- 1e-9``
-lose nothing.
+``a - 1``, ``2 - a - b`` and ``M - m`` are rounded once from their exact
+values (one IEEE subtraction; ``math.fsum``; Dekker's exact product), so
+``B = 1 +- 1e-9`` and ``G = 2 +- 1e-9`` lose nothing.  The brackets start
+from the deep-slab asymptotes (``eta`` from ``s = M``; ``theta`` from
+``k2 d theta + atan(theta/(1 - M)) + atan(theta/(1 - m)) = pi``), which
+for deep slabs are the roots to a few digits or to rounding: a secant step
+brackets the root and brentq needs 2-8 evaluations.  For tiny data,
+``(a + b)/(1 - 2 d/sqrt 3) < 1e-150``, ``G`` is the linear theory's (the
+fusion terms are ``~G^2``).
 
 The profile is evaluated from the Riccati initial-value solution anchored at
 the boundary from which the flow contracts,
@@ -55,7 +61,19 @@ the boundary from which the flow contracts,
 are positive, so densities from ``1e-8`` to ``1e8`` come out to a relative
 accuracy of about ``1e-14`` (tests: ``<= 1e-12`` against 30+ digit mpmath),
 except where the float ``z`` or ``d`` itself is ill-conditioned (a
-transition of width ``1/(2 k gamma)`` placed at ``z ~ d/2``).
+transition of width ``1/(2 k gamma)`` placed at ``z ~ d/2``).  The
+distances from both faces, ``z`` and ``d - z``, are formed once from the
+given ``z`` (a density ``~ k z`` next to its face evaluated at
+``d - (d - z)`` had the relative error ``ulp(d)/z``: 0.8 at ``a = 0``,
+``b = 1e-8``, ``d = 1e4``, ``z = 1e-12``).
+
+``error_estimate`` is the a priori rounding bound ``32 eps (1 + phase)``
+(``phase = 2 k gamma d`` or ``k g d``), raised, at the very depths returned,
+to four times the a posteriori defect of the exact Mobius flow map of
+Eq. hp13 between neighbouring depths (P1 forwards, P3 backwards), which is a
+lower bound of the true error independent of how ``P`` was evaluated; it is
+0 for correct profiles, and reported 0.45 for the old ``d - (d - z)``
+evaluation whose true error was 0.82.
 
 Limits of positive data: ``a = b = 0`` has the zero solution for
 ``d <= sqrt(3)/2`` and, beyond it, the limit of ``a, b -> 0+``, a
@@ -117,9 +135,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from fractions import Fraction
 from numbers import Integral
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, NamedTuple, Optional
 
 import numpy as np
 from scipy.integrate import solve_bvp
@@ -133,6 +150,7 @@ __all__ = ["SlabProfile", "slab"]
 _SQRT3 = math.sqrt(3.0)
 _K2 = 4.0 / (3.0 * _SQRT3)          # k at G = 2
 _EPS = np.finfo(float).eps
+_TINY = np.finfo(float).tiny        # below it (subnormal) digits are lost
 _MAX_DENSITY = 1e100
 _LINEAR_THRESHOLD = _SQRT3 / 2.0
 _BRENT = dict(xtol=1e-15, rtol=4 * _EPS, maxiter=500)     # log variables
@@ -179,7 +197,9 @@ class SlabProfile:
         Estimated largest relative error of ``P``.
     converged : bool
     physical : bool
-        All densities non-negative.
+        All densities non-negative (to within ``error_estimate``, at most
+        ``1e-6``, of the largest density, so that rounding of a density
+        that should be exactly 0 does not count).
     message : str
     """
 
@@ -204,6 +224,8 @@ class SlabProfile:
     physical: bool
     message: str
     _evaluate: Callable = field(repr=False, compare=False, default=None)
+    _estimate: Optional[Callable] = field(repr=False, compare=False,
+                                          default=None)
 
     def __call__(self, z):
         """Densities ``P`` (shape ``(6, nz)``) at new depths, no re-solve."""
@@ -214,8 +236,11 @@ class SlabProfile:
         z = _check_z(z, self.depth)
         P = self._evaluate(z)
         sig = stress(self.star, P)
+        err = self.error_estimate if self._estimate is None else \
+            self._estimate(z, P)
         return replace(self, z=z, P=P, sigma_zz=sig.sigma_zz,
-                       sigma_xx=sig.sigma_xx, sigma_xz=sig.sigma_xz)
+                       sigma_xx=sig.sigma_xx, sigma_xz=sig.sigma_xz,
+                       error_estimate=err)
 
 
 # ---------------------------------------------------------------------------
@@ -223,6 +248,9 @@ class SlabProfile:
 # ---------------------------------------------------------------------------
 
 def _check_z(z, depth):
+    if (type(z) is np.ndarray and z.dtype == np.float64 and z.ndim == 1
+            and z.size and 0.0 <= z.min() and z.max() <= depth):
+        return z            # fast path (NaN fails the comparisons)
     z = real_array("z", np.atleast_1d(np.asarray(z, dtype=float))
                    if np.ndim(z) == 0 else z, ndim=1,
                    allowed=f"in [0, depth] = [0, {depth:g}]")
@@ -349,7 +377,7 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
             return _finish(base, zz, sol.grid() if zz is None else zz,
                            sol.evaluate, G=sol.G, C=sol.C, kind=sol.kind,
                            branch=sol.branch, method="closed form",
-                           error_estimate=sol.error_estimate, converged=True,
+                           estimate=sol.estimate, converged=True,
                            message=sol.message)
         lin = _linear_closed(a, b, d)
         return _finish(base, zz, np.linspace(0.0, d, 201), lin.evaluate,
@@ -360,18 +388,25 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
     return _bvp(base, zz)
 
 
-def _finish(base, zz, grid, evaluate, *, message, **fields):
+def _finish(base, zz, grid, evaluate, *, message, estimate=None, **fields):
     z = grid if zz is None else zz
     P = evaluate(z)
     if not np.all(np.isfinite(P)):  # pragma: no cover - guarded by design
         raise RuntimeError("slab produced non-finite densities; please report")
-    physical = bool(np.all(P >= 0.0))
+    if estimate is not None:        # error_estimate of these very P(z)
+        fields["error_estimate"] = estimate(z, P)
+    # Non-negative to within the solution's own accuracy: a density that
+    # should be exactly 0 (an entering one, say) may come out -1e-20.
+    err = fields["error_estimate"]
+    slack = (min(err, 1e-6) if np.isfinite(err) else 0.0) + 64 * _EPS
+    physical = bool(np.all(P >= -slack * np.max(np.abs(P))))
     if not physical and not message:
         message = "negative densities: unphysical solution"
     sig = stress(base["star"], P)
     return SlabProfile(z=z, P=P, sigma_zz=sig.sigma_zz, sigma_xx=sig.sigma_xx,
                        sigma_xz=sig.sigma_xz, physical=physical,
-                       message=message, _evaluate=evaluate, **base, **fields)
+                       message=message, _evaluate=evaluate,
+                       _estimate=estimate, **base, **fields)
 
 
 # ---------------------------------------------------------------------------
@@ -410,20 +445,44 @@ def _linear_closed(a, b, d):
 
 
 def _assemble(P1, P3, P2):
-    return np.stack([P1, P1, P2, P3, P3, P2])
+    P = np.empty((6,) + np.shape(P1))
+    P[0] = P[1] = P1
+    P[2] = P[5] = P2
+    P[3] = P[4] = P3
+    return P
 
 
 # ---------------------------------------------------------------------------
 # Closed form, horizontal symmetric (Eq. solns)
 # ---------------------------------------------------------------------------
 
-def _exact(x):
-    """Round an exact Fraction once."""
-    return float(x)
+_SPLIT = 134217729.0                # 2**27 + 1 (Veltkamp splitting)
 
 
-@dataclass(frozen=True)
-class _Data:
+def _two_product(x, y):
+    """``x y = p + e`` exactly (Dekker), elementwise, for ``|x|, |y| <=
+    1e100`` (the splitting cannot overflow); also used by the response's
+    exact chirp phases."""
+    p = x * y
+    c = _SPLIT * x
+    xh = c - (c - x)
+    xl = x - xh
+    c = _SPLIT * y
+    yh = c - (c - y)
+    yl = y - yh
+    return p, ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+
+
+def _product_minus_one(x, y):
+    """``x y - 1`` rounded once (``math.fsum`` of the exact pieces).
+
+    Where ``e`` underflows, ``x y < 1e-290`` and there is nothing to cancel.
+    """
+    p, e = _two_product(x, y)
+    return math.fsum((p, -1.0, e))
+
+
+class _Data(NamedTuple):
     """Boundary data ordered so that ``M = P1(0) >= m = P3(d)``."""
 
     a: float                # original P1(0)
@@ -441,11 +500,12 @@ class _Data:
     @classmethod
     def of(cls, a, b, d):
         M, m = (a, b) if a >= b else (b, a)
-        FM, Fm = Fraction(M), Fraction(m)
+        # A single IEEE subtraction is rounded once already; the sums of
+        # three terms go through math.fsum (correctly rounded).
         return cls(a=a, b=b, d=d, M=M, m=m, swapped=a < b,
-                   Mm1=_exact(FM - 1), one_m=_exact(1 - Fm),
-                   Bm1=_exact(FM * Fm - 1), tmab=_exact(2 - FM - Fm),
-                   Mmm=_exact(FM - Fm))
+                   Mm1=M - 1.0, one_m=1.0 - m,
+                   Bm1=_product_minus_one(M, m),
+                   tmab=math.fsum((2.0, -M, -m)), Mmm=M - m)
 
 
 def _k(G):
@@ -454,8 +514,7 @@ def _k(G):
 
 # --- G >= 2: the real roots s, 1/s -----------------------------------------
 
-@dataclass(frozen=True)
-class _Real:
+class _Real(NamedTuple):
     """Accurate pieces at a trial ``s`` (G >= 2)."""
 
     s: float
@@ -489,7 +548,8 @@ def _tanh_pieces(D, eta):
     s = D.M + delta
     sm1 = D.Mm1 + delta
     if D.Mmm > 0.0:
-        log_s_m = float(np.logaddexp(math.log(D.Mmm), eta))
+        x = math.log(D.Mmm)
+        log_s_m = max(x, eta) + math.log1p(math.exp(-abs(x - eta)))
     else:
         log_s_m = eta
     return _Real(s=s, sm1=sm1, Ms1=D.M * sm1 + D.Mm1, ms1=D.Bm1 + D.m * delta,
@@ -538,13 +598,67 @@ def _F_atanh(D, p):
     return math.log1p(x) / twogam - _k(p.G) * D.d
 
 
+class _Memo:
+    """``F`` remembering its values, so that brentq does not re-evaluate the
+    ends of a bracket already found."""
+
+    __slots__ = ("f", "seen")
+
+    def __init__(self, f):
+        self.f, self.seen = f, {}
+
+    def __call__(self, x):
+        v = self.seen.get(x)
+        if v is None:
+            v = self.seen[x] = self.f(x)
+        return v
+
+
+def _secant_bracket(F, x0, x1, lo, hi, opts, tries=3):
+    """brentq from two guesses ``x0, x1`` (in ``[lo, hi]``), or ``None``.
+
+    Secant steps, overshooting by a quarter step, until ``F`` changes sign
+    between the last two points; then brentq on that short bracket (a few
+    evaluations).  ``None`` (fall back to a wide bracket) if no sign change
+    appears within ``tries`` steps or a step leaves ``[lo, hi]``.
+    """
+    f0, f1 = F(x0), F(x1)
+    for _ in range(tries):
+        if f1 == 0.0:
+            return x1
+        if (f0 < 0.0) != (f1 < 0.0):
+            if f0 == 0.0:
+                return x0
+            return brentq(F, min(x0, x1), max(x0, x1), **opts)
+        if f1 == f0:
+            return None
+        x2 = x1 - 1.25 * f1 * (x1 - x0) / (f1 - f0)
+        if not lo <= x2 <= hi or x2 == x1:
+            return None
+        x0, f0, x1, f1 = x1, f1, x2, F(x2)
+    return None
+
+
 def _solve_tanh(D):
-    F = lambda eta: _F_log(D, _tanh_pieces(D, eta))  # noqa: E731
+    F = _Memo(lambda eta: _F_log(D, _tanh_pieces(D, eta)))
     # At s -> M: F ~ c0 - eta (or - 2 eta when a = b) - 2 k gamma d.
     p0 = _tanh_pieces(D, -800.0)
     c = 2.0 if D.Mmm == 0.0 else 1.0
     g0 = p0.log_ratio + c * (-800.0)          # the eta-independent part
     est = (g0 - _k(p0.G) * p0.twogam * D.d) / c
+    # Deep slabs: est is the root but for s - M ~ exp(-2 k gamma d); one
+    # step with the slope -c (and a margin above F's rounding) brackets it.
+    if est < 700.0:
+        try:
+            f0 = F(est)
+            x1 = est + 1.25 * f0 / c + math.copysign(
+                64.0 * _EPS * (1.0 + abs(est)), f0)
+            eta = _secant_bracket(F, est, x1, -math.inf, 700.0, _BRENT) \
+                if x1 < 700.0 else None
+        except OverflowError:  # pragma: no cover - guarded by x < 700
+            eta = None
+        if eta is not None:
+            return _tanh_pieces(D, eta)
     lo = min(est - 10.0, math.log(D.M) - 1.0)
     while F(lo) <= 0.0:
         lo = 2.0 * lo - 10.0
@@ -588,8 +702,7 @@ def _solve_coth(D):
 
 # --- G < 2: complex roots --------------------------------------------------
 
-@dataclass(frozen=True)
-class _Complex:
+class _Complex(NamedTuple):
     G: float
     g: float            # sqrt(1 - G^2/4)
     h: float            # 1 - G/2
@@ -628,19 +741,44 @@ def _solve_tan(D):
     """
     quarter = 0.25 * math.pi
     F_ph = lambda ph: _F_tan(D, _tan_phi(D, ph))     # noqa: E731
-    F_th = lambda th: _F_tan(D, _tan_theta(D, th))   # noqa: E731
+    F_th = _Memo(lambda th: _F_tan(D, _tan_theta(D, th)))
     ph_lo = math.asin(min(1.0, 0.5 * (D.M + D.m)))   # G = a + b
     if ph_lo < quarter and F_ph(quarter) >= 0.0:
         # phi-rep, G = 2 sin(phi) <= sqrt 2.
-        lo = max(ph_lo, 1e-200)
+        # From G = a + b itself (G ~ (a + b)/(1 - 2 d/sqrt 3) for tiny
+        # data, so no fixed floor such as 1e-200 may cut it off), with an
+        # absolute tolerance far below it.
+        lo = ph_lo if ph_lo > 0.0 else (1e-200 if D.M == 0.0 else 5e-324)
+        den = 1.0 - 2.0 * D.d / _SQRT3
+        if D.M > 0.0 and den > 0.0 and (D.M + D.m) / den < 1e-150:
+            # Tiny data: the fusion terms are ~G^2, and the linear theory's
+            # G = (a + b)/(1 - 2 d/sqrt 3) is exact to a relative ~1e-150
+            # (also for subnormal data, where brentq cannot converge).
+            return _tan_phi(D, 0.5 * ((D.M + D.m) / den))
         if F_ph(lo) >= 0.0:
             return None if D.M == 0.0 else _tan_phi(D, lo)
-        return _tan_phi(D, brentq(F_ph, lo, quarter, **_BRENT_ANGLE))
+        opts = dict(_BRENT_ANGLE, xtol=min(1e-300, max(lo * _EPS, 5e-324)))
+        return _tan_phi(D, brentq(F_ph, lo, quarter, **opts))
     # theta-rep, G = 2 cos(theta) >= sqrt 2; G = a + b at
     # 1 - G/2 = 2 sin^2(theta/2) = (2 - a - b)/2, exactly rounded.
     th_hi = quarter if ph_lo < quarter else 2.0 * math.asin(
         math.sqrt(0.25 * D.tmab))
     th_lo = 1e-60
+    if D.Mm1 < 0.0:
+        # Type III: theta ~ pi / (k2 d + 1/(1 - M) + 1/(1 - m)) for deep
+        # slabs; three Newton steps on k2 d t + atan(t/(1 - M))
+        # + atan(t/(1 - m)) = pi (the G -> 2 limit of F) refine it to
+        # O(theta^2), and a secant bracket of F itself finishes.
+        u, v, kd = -D.Mm1, D.one_m, _K2 * D.d
+        t = math.pi / (kd + 1.0 / u + 1.0 / v)
+        for _ in range(3):
+            t -= (kd * t + math.atan(t / u) + math.atan(t / v) - math.pi) / (
+                kd + u / (u * u + t * t) + v / (v * v + t * t))
+        if th_lo < t < th_hi:
+            th = _secant_bracket(F_th, t, t * (1.0 + t * t), th_lo, th_hi,
+                                 _BRENT_ANGLE)
+            if th is not None:
+                return _tan_theta(D, th)
     if F_th(th_lo) <= 0.0:
         return "rational"
     if F_th(th_hi) >= 0.0:
@@ -676,6 +814,95 @@ class _Closed:
             return _K2 * self.D.d * (abs(self.D.Mm1) + abs(self.D.one_m))
         return 0.0
 
+    def estimate(self, z, P):
+        """``error_estimate`` of the densities ``P`` returned at ``z``.
+
+        The a priori bound :attr:`error_estimate`, raised to the a posteriori
+        defect of the exact flow map between neighbouring depths (see
+        :meth:`_flow_defect`), which bounds the true error from below
+        (times 4: in tests with deliberately mis-evaluated profiles the
+        defect was 1/2 to 1 of the true error).
+        """
+        prior = self.error_estimate
+        return max(prior, 4.0 * self._flow_defect(z, P, floor=0.25 * prior))
+
+    def _flow_defect(self, z, P, *, floor=0.0):
+        """Largest relative inconsistency of ``P`` with the exact flow map.
+
+        Eq. hp13, ``dP/dz = k (P^2 - G P + 1)`` for ``P = P1`` (and for
+        ``P3`` in ``-z``), has the Mobius flow map
+        ``Phi(P) = [P + S (1 - G P/2)] / [1 - (P - G/2) S]`` over a step
+        ``D``, ``S = tan(k g D)/g`` (``g^2 = 1 - G^2/4``; ``tanh``,
+        ``g = i gamma``, for ``G > 2``; ``S = k D`` at ``G = 2``).  For
+        neighbours ``z1 < z2`` with relative errors ``e1, e2``,
+        ``P(z2) - Phi(P(z1)) = P(z2) e2 - Phi' P(z1) e1``: the defect beyond
+        ``Phi``'s own rounding, divided by ``P(z2) + |Phi'| P(z1)``, is a
+        lower bound of ``max |e|`` that does not depend on how ``P`` was
+        evaluated (it would have caught an argument rounded like
+        ``d - (d - z)``).  ``P3`` is checked backwards the same way.  When
+        even the unrefined ``|P(z2) - Phi| / (...)`` is ``<= floor`` it is
+        returned as it is (an upper bound of the defect; the usual case).
+        """
+        if self.branch not in ("tanh", "coth", "tan", "rational") or \
+                z.size < 2:
+            return 0.0
+        G, k = self.G, _k(self.G)
+        P1, P3 = P[1], P[3]
+        step = z[1:] - z[:-1]
+        if np.any(step < 0.0):
+            order = np.argsort(z, kind="stable")
+            z, P1, P3 = z[order], P1[order], P3[order]
+            step = z[1:] - z[:-1]
+        # P1 forwards and P3 backwards over the same steps, in one pass
+        # (rows of P0, Pn; the step functions broadcast).
+        P0 = np.concatenate((P1[:-1], P3[1:])).reshape(2, -1)
+        Pn = np.concatenate((P1[1:], P3[:-1])).reshape(2, -1)
+        hG = 0.5 * G
+        with np.errstate(all="ignore"):
+            if self.branch == "tan":
+                g = self.params.g
+                x = (k * g) * step
+                T = np.tan(x)
+                S = T * (1.0 / g)
+                cS2 = T * T                         # c S^2, c = g^2
+            else:
+                if self.branch == "rational":
+                    S, cS2 = k * step, 0.0
+                else:
+                    gam = 0.5 * self.params.twogam
+                    T = np.tanh((k * gam) * step)
+                    S = T * (1.0 / gam)
+                    cS2 = -(T * T)
+            hGP = hG * P0
+            num = P0 + S * (1.0 - hGP)
+            den = 1.0 - (P0 - hG) * S
+            phi = num / den
+            aden = np.abs(den)
+            den2 = aden * aden
+            scale = np.abs(Pn) + np.abs(1.0 + cS2) / den2 * P0
+            miss = np.abs(Pn - phi)
+            raw = miss / scale
+            worst = float(np.max(raw, where=np.isfinite(raw), initial=0.0))
+            if worst <= floor:          # bounds the defect: nothing to refine
+                return worst
+            if self.branch == "tan":
+                aT = np.abs(T)
+                # 1 + condition number of tan, x (1 + T^2)/|T|.
+                xcond = 8.0 * _EPS * (1.0 + x * (aT + 1.0 / aT))
+            else:
+                xcond = 16.0 * _EPS
+            aS = np.abs(S)
+            # Phi's own rounding: of num and den (terms of both signs), of
+            # the quotient, and of S (dPhi/dS = (P0^2 - G P0 + 1)/den^2).
+            rnd = (8.0 * _EPS) * (
+                (P0 + aS * (1.0 + hGP)) + np.abs(phi) * (1.0 + aS * (P0 + hG))
+            ) / aden + np.abs((P0 * (P0 - G) + 1.0) * S) / den2 * xcond \
+                + 16.0 * _TINY
+            defect = (miss - rnd) / scale
+            worst = float(np.max(defect, where=np.isfinite(defect),
+                                 initial=0.0))
+        return worst
+
     def grid(self):
         d = self.D.d
         pts = [np.linspace(0.0, d, 201)]
@@ -703,9 +930,14 @@ class _Closed:
             P1 = np.full_like(z, D.a)
             P3 = np.full_like(z, D.b)
         else:
-            # Work in the frame where P1(0) = M >= P3(d) = m.
-            zz = D.d - z if D.swapped else z
-            P1, P3 = getattr(self, "_eval_" + self.branch)(zz)
+            # Work in the frame where P1(0) = M >= P3(d) = m, with the
+            # distances t from the M face and u from the m face each
+            # formed once from z: d - (d - z) != z would cost a density
+            # ~ z near its face the relative error ulp(d)/z.
+            t, u = z, D.d - z
+            if D.swapped:
+                t, u = u, t
+            P1, P3 = getattr(self, "_eval_" + self.branch)(t, u)
             if D.swapped:
                 P1, P3 = P3, P1
             P1 = np.where(z == 0.0, D.a, P1)
@@ -722,30 +954,30 @@ class _Closed:
         so neither underflow nor overflow can occur.
         """
         p = self.params
-        r = 1.0 / p.s
-        L = np.maximum(-x, log_sc)
-        w = np.exp(-x - L)                     # exp(-x) / exp(L)
-        v = np.exp(log_sc - L) * -np.expm1(-x)  # (s - c)(1 - exp(-x))/exp(L)
-        return (p.twogam * c * w + r * v) / (p.twogam * w + v)
+        nx = -x
+        L = np.maximum(nx, log_sc)
+        w = np.exp(nx - L)                     # exp(-x) / exp(L)
+        v = np.exp(log_sc - L) * np.expm1(nx)  # -(s - c)(1 - exp(-x))/exp(L)
+        return ((p.twogam * c) * w - v / p.s) / (p.twogam * w - v)
 
-    def _eval_tanh(self, z):
+    def _eval_tanh(self, t, u):
         D, p = self.D, self.params
         xs = _k(self.G) * p.twogam
-        P1 = self._riccati(D.M, p.log_sM, xs * z)
-        P3 = self._riccati(D.m, p.log_s_m, xs * (D.d - z))
+        P1 = self._riccati(D.M, p.log_sM, xs * t)
+        P3 = self._riccati(D.m, p.log_s_m, xs * u)
         # The larger of the two from G - smaller: sigma_zz exactly constant,
         # the smaller one (down to 1/s) keeps its relative accuracy.
         big1 = P1 >= P3
         return np.where(big1, self.G - P3, P1), np.where(big1, P3, self.G - P1)
 
-    def _eval_coth(self, z):
+    def _eval_coth(self, t, u):
         D, p = self.D, self.params
         xs = _k(self.G) * p.twogam
-        P3 = self._riccati(D.m, p.log_s_m, xs * (D.d - z))
+        P3 = self._riccati(D.m, p.log_s_m, xs * u)
         return self.G - P3, P3
 
     # Complex roots: angles ------------------------------------------------
-    def _eval_tan(self, z):
+    def _eval_tan(self, t, u):
         D, p = self.D, self.params
         G, g = p.G, p.g
         kg = _k(G) * g
@@ -753,20 +985,19 @@ class _Closed:
         th1_0 = math.atan2(D.M * g, D.M * p.h - D.Mm1)
         th3_d = math.atan2(D.m * g, D.one_m + D.m * p.h)
         C = (beta - th1_0) / kg
-        top = z <= C
-        th = np.where(top, th1_0 + kg * z, th3_d + kg * (D.d - z))
+        top = t <= C
+        th = np.where(top, th1_0 + kg * t, th3_d + kg * u)
         Pn = np.sin(th) / (g * np.cos(th) + 0.5 * G * np.sin(th))
         P1 = np.where(top, Pn, G - Pn)
         P3 = np.where(top, G - Pn, Pn)
         return P1, P3
 
-    def _eval_rational(self, z):
-        # G = 2, P' = k2 (P - 1)^2: P1 from the top if M < 1 (contracting),
-        # else P3 from the bottom (m < 1 always here).
+    def _eval_rational(self, t, u):
+        # G = 2, P' = k2 (P - 1)^2: P3 from the bottom (m < 1 always here).
         D = self.D
-        t = _K2 * (D.d - z)
+        x = _K2 * u
         q = D.one_m
-        P3 = D.m + t * q * q / (1.0 + q * t)
+        P3 = D.m + x * q * q / (1.0 + q * x)
         return 2.0 - P3, P3
 
 
@@ -1045,6 +1276,6 @@ def _bvp(base, zz):
                    branch=None, method="collocation", error_estimate=err,
                    converged=converged, message=message)
     if not base["fusion"] and not prof.physical:
-        prof = replace(prof, message="linear theory (fusion=False): "
-                       "negative densities, unphysical")
+        note = "linear theory (fusion=False): negative densities, unphysical"
+        prof = replace(prof, message=f"{note}; {message}" if message else note)
     return prof

@@ -265,11 +265,35 @@ class _Deflation:
     mirror_basis: np.ndarray   # V with V^-1 M V real (reduced space)
 
 
+#: ln(max P / min P) allowed for the linearisation.  Beyond a density ratio
+#: of 1e16 double precision no longer resolves the slow branch of the
+#: horizontal star (its D ~ p^-2 is lost: relative error ~ eps p), so the
+#: linear theory refuses such fixed points instead of returning noise.
+MAX_LOG_DENSITY_RATIO = float(np.log(1e16))
+
+
+def check_conditioning(fp):
+    """Raise ``ValueError`` if ``fp`` is too anisotropic for the linear theory.
+
+    The spectrum, ``low_q``, the decaying modes and the response accept fixed
+    points with ``max P / min P <= 1e16``: ``0.5e-8 <= p <= 1e8`` for the
+    horizontal star, ``1e-4 <= p <= 1e4`` for the vertical one.
+    """
+    if np.ptp(fp.log_P) > MAX_LOG_DENSITY_RATIO * (1 + 1e-12):
+        raise ValueError(
+            f"p = {fp.p!r} is too anisotropic for the linear theory "
+            f"(anisotropy A = {fp.anisotropy!r}): the density ratio max P / "
+            "min P must stay <= 1e16 (1e-8 <= p <= 1e8 for the horizontal "
+            "star, 1e-4 <= p <= 1e4 for the vertical one, "
+            f"A <= {MAX_LOG_DENSITY_RATIO / 2:.4g})")
+    return fp
+
+
 def _check_fp(fp):
     if not isinstance(fp, FixedPoint):
         raise ValueError("fp must be a FixedPoint (see dfcn.fixed_point); "
                          f"got {type(fp).__name__}")
-    return fp
+    return check_conditioning(fp)
 
 
 def _resolve(star, p, anisotropy, tilt):
@@ -277,7 +301,8 @@ def _resolve(star, p, anisotropy, tilt):
     if p is None and anisotropy is None:
         raise ValueError("give p (> 0) or anisotropy (>= 0, with optional "
                          "tilt)")
-    return fixed_point(star, p, anisotropy=anisotropy, tilt=tilt)
+    return check_conditioning(
+        fixed_point(star, p, anisotropy=anisotropy, tilt=tilt))
 
 
 def _is_mirror_symmetric(fp):
@@ -966,8 +991,12 @@ def _roots_fast(fp, q):
 
 
 def _q_array(q):
-    return real_array("q", np.atleast_1d(q), ndim=1,
-                      allowed="(finite real wavenumbers)")
+    q = real_array("q", np.atleast_1d(q), ndim=1,
+                   allowed="(finite real wavenumbers, |q| <= 1e100)")
+    if np.any(np.abs(q) > 1e100):
+        raise ValueError("q must satisfy |q| <= 1e100 (the eigenvalues grow "
+                         f"like q); got max |q| = {np.abs(q).max()!r}")
+    return q
 
 
 def spectrum(star, p=None, q=None, *, anisotropy=None, tilt=None):

@@ -160,6 +160,20 @@ def as_star(star):
     return star if isinstance(star, Star) else Star(star)
 
 
+def _densities(P):
+    """``P`` as a float array with the direction axis (length 6) first."""
+    try:
+        P = np.asarray(P, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("P must be an array of real chain densities with "
+                         f"the direction axis (length 6) first; got {P!r}"
+                         ) from None
+    if P.shape[:1] != (6,):
+        raise ValueError(f"P must have the direction axis (length 6) first; "
+                         f"got shape {P.shape}")
+    return P
+
+
 def _shifts(P):
     """P_{n+1}, P_{n-1}, P_{n+2}, P_{n-2} along the direction axis (axis 0)."""
     return (np.roll(P, -1, axis=0), np.roll(P, 1, axis=0),
@@ -189,10 +203,7 @@ def boltzmann(P, *, fusion=True):
     left-hand side ``v_n . grad`` depends on it.  Splitting and fusion conserve
     momentum, so ``sum_n v_n R_n(P) = 0`` identically (force balance).
     """
-    P = np.asarray(P, dtype=float)
-    if P.shape[:1] != (6,):
-        raise ValueError(f"P must have the direction axis (length 6) first; "
-                         f"got shape {P.shape}")
+    P = _densities(P)
     p1, m1, p2, m2 = _shifts(P)
     R = p1 + m1 - P
     if fusion:
@@ -215,10 +226,7 @@ def boltzmann_jacobian(P, *, fusion=True):
     ndarray, shape (6, 6, ...)
         ``J[n, m] = dR_n / dP_m``.
     """
-    P = np.asarray(P, dtype=float)
-    if P.shape[:1] != (6,):
-        raise ValueError(f"P must have the direction axis (length 6) first; "
-                         f"got shape {P.shape}")
+    P = _densities(P)
     J = np.zeros((6, 6) + P.shape[1:])
     n = np.arange(6)
     J[n, n] = -1.0
@@ -261,10 +269,7 @@ def stress(star, P):
         ``sigma_zz = 3/2 (P1 + P3)``, ``sigma_xx = 2 P2 + (P1 + P3)/2``.
     """
     star = as_star(star)
-    P = np.asarray(P, dtype=float)
-    if P.shape[:1] != (6,):
-        raise ValueError(f"P must have the direction axis (length 6) first; "
-                         f"got shape {P.shape}")
+    P = _densities(P)
     w = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
     out = np.tensordot(w, P, axes=(1, 0))
     return Stress(out[0], out[1], out[2])

@@ -154,3 +154,50 @@ def test_tangent_is_in_the_null_space():
 def test_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         fixed_point("horizontal", **kwargs)
+
+
+# ---------------------------------------------------------------- regressions
+
+@pytest.mark.parametrize("star,p", [("vertical", 1e-300), ("vertical", 1e200),
+                                    ("horizontal", 5e-324), (-0.3, 1e305)])
+def test_out_of_range_p_raises_before_overflow(star, p):
+    """Regression: exp overflowed (FloatingPointError) before the range
+    check; now a ValueError naming p and the allowed |ln p|."""
+    with pytest.raises(ValueError, match=r"^p must .*\|ln p\| <="):
+        fixed_point(star, p)
+    with pytest.raises(ValueError, match="^anisotropy must"):
+        fixed_point(star, anisotropy=2000.0)
+    # The largest allowed ones still work, exactly on the paper's line.
+    big = 1e150 if star == "vertical" else 1e300
+    fp = fixed_point("vertical" if star == "vertical" else "horizontal", big)
+    assert np.all(np.isfinite(fp.P)) and fp.P[1] == big
+
+
+def test_poisson_ratios_refuses_p_and_anisotropy_together():
+    """Regression: poisson_ratios(star, p, anisotropy=A) silently ignored p."""
+    with pytest.raises(ValueError, match="either p"):
+        poisson_ratios("horizontal", 2.0, anisotropy=1.0)
+
+
+def test_zero_dimensional_arrays_are_scalars():
+    fp = fixed_point("horizontal", np.array(3.0))
+    assert fp.P[1] == 3.0
+    assert fixed_point("vertical", anisotropy=np.array(1)).anisotropy == 1.0
+    with pytest.raises(ValueError, match="p must be a real number"):
+        fixed_point("horizontal", np.array([3.0]))
+
+
+@pytest.mark.parametrize("A", [1.5, 1e-1, 1e-3, 1e-5, 1e-7, 1e-9])
+def test_unsheared_tilt_accurate_near_isotropy(A):
+    """Regression: the unsheared tilt of a rotated star was rounding noise
+    for small A (alpha(1e-6) came out 2e-5 instead of 1.0e-14; it was set to
+    0 below 1e-6).  30-digit reference: alpha ~ 0.0101 A^2."""
+    mp.mp.dps = 40
+    phi = mp.mpf(-0.3)
+    th = [n * mp.pi / 3 + phi for n in range(6)]
+    Am = mp.mpf(A)
+    ref = mp.findroot(lambda a: sum(mp.sin(2 * t) * mp.exp(Am * mp.cos(t - a))
+                                    for t in th) / Am ** 2, mp.mpf(0))
+    fp = fixed_point(-0.3, anisotropy=A)
+    assert abs(fp.tilt - float(ref)) <= 1e-15 + 1e-12 * abs(float(ref))
+    assert abs(fp.stress.sigma_xz) < 1e-15 * fp.stress.sigma_zz

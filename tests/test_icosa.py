@@ -410,3 +410,13 @@ def test_bad_input_raises():
         icosa_spectrum(icosa_fixed_point(2.0), [np.nan])
     with pytest.raises(ValueError, match="azimuth"):
         icosa_low_q(icosa_fixed_point(2.0), azimuth=np.inf)
+
+
+def test_low_q_refusal_names_the_anisotropic_case():
+    """Regression: p = 1e4 was refused as if it were the isotropic point;
+    the message now says that nearly coalescing branches (large p) are
+    refused too, and gives the condition number.  p = 1e3 still works."""
+    with pytest.raises(ValueError, match="very anisotropic.*coalesce"):
+        icosa_low_q(icosa_fixed_point(1e4))
+    lq = icosa_low_q(icosa_fixed_point(1e3))
+    assert np.all(np.isfinite(lq.c)) and np.all(np.isfinite(lq.d))

@@ -436,3 +436,20 @@ def test_critical_depth_criterion_reproduces_paper_horizontal_bound():
         np.sqrt(3) / 2, rel=1e-12)
     assert _boltzmann_critical_depth("vertical") == pytest.approx(
         nfold_critical_depth(6), rel=1e-12)
+
+
+def test_very_deep_slab_is_not_mistaken_for_a_critical_depth():
+    """Regression: the secular column (growing like d) made the boundary
+    matrix look singular, so d >~ 1e13 was reported as a 'critical depth';
+    depths beyond 1e15 are now refused by name."""
+    for d in (1e6, 1e14):
+        sl = nfold_slab(6, d, [1.0, 0.5, 0.5])
+        F = sl(np.linspace(0.0, d, 9))
+        assert np.all(np.isfinite(F))
+        np.testing.assert_allclose(sl.star.C2 @ F, sl.sigma_zz, atol=1e-9)
+        np.testing.assert_allclose(F[:, 0][list(sl.star.top)], [1.0, 0.5, 0.5],
+                                   rtol=1e-12)
+        np.testing.assert_allclose(F[:, -1][list(sl.star.bottom)], 0.0,
+                                   atol=1e-12)
+    with pytest.raises(ValueError, match=r"depth must be in \(0, 1e15\]"):
+        nfold_slab(6, 1e300, [1.0, 1.0, 1.0])

@@ -602,3 +602,20 @@ def test_other_value_errors():
         asymptotic_response("horizontal", 0.8, 0.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="force_z"):
         asymptotic_response("horizontal", 3.0, 0.0, 1.0, np.nan)
+
+
+def test_flamant_extreme_coordinates():
+    """Regression: r^4 overflowed / underflowed for |x|, z ~ 1e+-200."""
+    x = np.array([1e200, 0.0, 3e-200, -2.0])
+    z = np.array([1e200, 1e-200, 4e-200, 0.5])
+    szz, sxx, sxz = flamant(x, z, 2.0, force_x=0.5)
+    assert np.all(np.isfinite(szz + sxx + sxz))
+    for xi, zi, a, b, c in zip(x, z, szz, sxx, sxz):
+        xm, zm = mp.mpf(xi), mp.mpf(zi)
+        r2 = xm * xm + zm * zm
+        rad = 2 / mp.pi * (2 * zm + mp.mpf(0.5) * xm) / r2 ** 2
+        for got, want in ((a, rad * zm * zm), (b, rad * xm * xm),
+                          (c, rad * xm * zm)):
+            assert abs(got - float(want)) <= 1e-14 * abs(float(rad * r2))
+    with pytest.raises(ValueError, match="x, z must not be so close"):
+        flamant([0.0], [1e-320])

@@ -233,6 +233,98 @@ def test_extreme_densities_and_depths():
     assert p.P[3, 0] == pytest.approx(1e-8, rel=4 * EPS)
 
 
+NEAR_FACE = [1e-12, 1e-9, 1e-6, 1e-3]
+
+
+@pytest.mark.parametrize("a,b,d", [
+    (0.0, 1e-8, 1e4), (1e-12, 1e-8, 1e4), (0.0, 0.5, 1e3), (1e-12, 0.5, 1e3),
+    (1e-8, 0.5, 1e3), (0.0, 0.999, 10.0), (1e-8, 0.0, 1e4), (0.3, 1e-12, 1e3),
+    (1e-8, 5.0, 100.0), (5.0, 1e-8, 100.0), (0.0, 3.0, 10.0),
+    (1e-12, 1e12, 10.0), (1e12, 1e-12, 10.0)])
+def test_small_density_at_its_face_vs_mpmath(a, b, d):
+    """A density ~ k z next to the face it enters keeps ~1e-14 relative
+    accuracy at z ~ 1e-12 (regression: with P1(0) = a < P3(d) = b the
+    profile was evaluated at d - (d - z), relative error ulp(d)/z, 0.8 at
+    a = 0, b = 1e-8, d = 1e4, z = 1e-12, while error_estimate said 3e-14).
+    No allowance for the conditioning of z: these z and d - z are exact."""
+    z = np.array([0.0] + NEAR_FACE + [d - v for v in NEAR_FACE[::-1]] + [d])
+    prof = slab("horizontal", a, b, d, z=z)
+    cl = _closed(prof)
+    guess = (prof.G, cl.params.g) if prof.branch == "tan" else \
+        cl.params.log_sM
+    G, C, P1, P3, _ = reference(a, b, d, list(z), prof.branch, guess,
+                                dps=60)
+    assert abs(mp.mpf(prof.G) - G) <= 16 * EPS * G
+    # P1 near the top and P3 near the bottom, where they are smallest.
+    pairs = [(prof.P[1, i], P1[i]) for i in range(1, 5)] + \
+        [(prof.P[3, i], P3[i]) for i in range(5, 9)]
+    worst = max(float(abs(mp.mpf(x) - r) / r) for x, r in pairs)
+    assert worst <= 1e-13
+    assert worst <= prof.error_estimate
+    # The leading terms P1 = a + k z (1 - a P3(0)) at the top, exactly.
+    k = 2 * G / ((1 + G) * mp.sqrt(3))
+    lead = mp.mpf(a) + k * mp.mpf(1e-12) * (1 - mp.mpf(a) * P3[0])
+    assert abs(P1[1] - lead) <= 1e-10 * P1[1]
+
+
+def test_error_estimate_catches_a_misevaluated_profile():
+    """The flow-map check inside ``error_estimate`` bounds the error of
+    densities evaluated at a rounded argument (the old d - (d - z) bug)."""
+    for a, b, d in [(0.0, 1e-8, 1e4), (1e-12, 1e-8, 1e4), (1e-8, 0.5, 1e3),
+                    (0.0, 0.5, 1e3), (1e-8, 5.0, 100.0)]:
+        prof = slab("horizontal", a, b, d)
+        cl = _closed(prof)
+        z = np.union1d(prof.z, [1e-12, 1e-9])
+        good = prof.at(z)
+        bad = cl.evaluate(d - (d - z))
+        bad[:, 0] = good.P[:, 0]                   # boundary value exact
+        err = np.max(np.abs(bad[[1, 3]] - good.P[[1, 3]])
+                     / np.where(good.P[[1, 3]] > 0, good.P[[1, 3]], 1.0))
+        assert err > 1e-9                          # the rounding hurts ...
+        assert cl.estimate(z, bad) >= err          # ... and is reported
+        # The right one shows no defect: its estimate is the a priori one.
+        assert good.error_estimate == cl.error_estimate < 1e-11
+
+
+def test_data_differences_correctly_rounded():
+    """``a b - 1`` (Dekker product + fsum), ``2 - a - b`` (fsum) and the
+    single subtractions equal the exactly rounded rational values, also for
+    ``b`` within 1e-12 of ``1/a`` and for ``a, b`` from 1e-300 to 1e100."""
+    from dfcn.slab import _Data
+    rng = np.random.default_rng(5)
+    a = 10.0 ** rng.uniform(-300, 100, 3000)
+    b = np.where(rng.random(3000) < 0.5, 10.0 ** rng.uniform(-300, 100, 3000),
+                 (1 + rng.uniform(-1e-12, 1e-12, 3000)) / a)
+    b = np.minimum(b, 1e100)
+    for x, y in zip(np.r_[a, 1 + rng.uniform(-1e-9, 1e-9, 500)],
+                    np.r_[b, 1 + rng.uniform(-1e-9, 1e-9, 500)]):
+        x, y = float(x), float(y)
+        D = _Data.of(x, y, 1.0)
+        FM, Fm = Fraction(D.M), Fraction(D.m)
+        assert D.Bm1 == float(FM * Fm - 1)
+        assert D.tmab == float(2 - FM - Fm)
+        assert (D.Mm1, D.one_m, D.Mmm) == (float(FM - 1), float(1 - Fm),
+                                           float(FM - Fm))
+
+
+def test_tiny_and_subnormal_data():
+    """G ~ a + b ~ 1e-300: no floor on the root bracket (G was 2e-200)."""
+    for a, b, d in [(1e-300, 1e-300, 1e-4), (1e-300, 0.0, 0.5),
+                    (1e-200, 1e-200, 0.8), (1e-140, 1e-140, 0.5),
+                    (1e-310, 0.0, 0.5)]:
+        p = slab("horizontal", a, b, d)
+        with mp.workdps(40):
+            # Fusion terms ~G^2: the linear theory's G to a relative ~G.
+            G = (mp.mpf(a) + b) / (1 - 2 * mp.mpf(d) / mp.sqrt(3))
+        rel = 16 * EPS if a > 1e-300 else 1e-10        # subnormal digits
+        assert abs(p.G - G) <= rel * G, (a, b, d, p.G)
+        assert np.all(np.isfinite(p.P)) and np.all(p.P >= 0)
+        assert p.P[1, 0] == a and p.P[3, -1] == b
+    # Just above the 1e-150 switch the root finder gives the same G.
+    p = slab("horizontal", 1e-148, 1e-148, 0.5)
+    assert p.G == pytest.approx(2e-148 / (1 - 1 / SQ3), rel=16 * EPS)
+
+
 def test_zero_load():
     p = slab("horizontal", 0.0, 0.0, 0.5)
     assert p.branch == "zero" and np.all(p.P == 0) and p.G == 0.0
@@ -478,3 +570,26 @@ def test_bvp_failure_is_flagged(monkeypatch):
     assert not p.converged and p.error_estimate == math.inf
     assert "did not converge" in p.message
     assert np.all(np.isfinite(p.P))
+
+
+# ---------------------------------------------------------------- regressions
+
+def test_physical_ignores_rounding_of_zero_densities():
+    """Regression: a linear (fusion=False) vertical slab with zero bottom
+    data and d below the n = 6 critical depth 1.156 came out
+    physical=False because collocation left P = -2e-20 where P = 0 is
+    imposed.  Genuinely negative solutions stay unphysical."""
+    ok = slab("vertical", 1.0, 0.0, 1.0, fusion=False)
+    assert ok.converged and ok.physical and ok.message == ""
+    assert ok.P.min() > -1e-15
+    bad = slab("vertical", 1.0, 0.0, 3.0, fusion=False)
+    assert not bad.physical and bad.P.min() < -0.1
+
+
+def test_linear_theory_keeps_the_non_convergence_message():
+    """Regression: the 'linear theory ... unphysical' note overwrote the
+    'collocation did not converge' message."""
+    p = slab("horizontal", {0: 1.0, 1: 2.0}, 0.0, math.sqrt(3) / 2,
+             fusion=False)
+    assert not p.converged and p.error_estimate == math.inf
+    assert "did not converge" in p.message

@@ -231,7 +231,7 @@ def test_rotated_star_branches_differ():
 
 def test_paper_limits_of_eq_vab():
     """The corrected large-p statements (module docstring)."""
-    for p in [1e4, 1e6]:
+    for p in [1e3, 1e4]:   # p <= 1e4: the linear theory's range (max P/min P <= 1e16)
         D, c = low_q("vertical", p)
         assert c == pytest.approx(np.sqrt(3 / (4 * p)), rel=3 / p)
         assert D == pytest.approx(3 / (8 * p), rel=3 / p)
@@ -637,3 +637,24 @@ def test_fast_path_permutation_sign_zero_and_huge_q():
         assert np.sum(w[-2] == 0) == 2
         tail = _accurate(fixed_point(star, 2.5), q[-3:])
         assert np.max(_rel_rows(tail[[0, 2]], w[[-3, -1]])) < 1e-12
+
+
+@pytest.mark.parametrize("call", [
+    lambda: spectrum("horizontal", 1e9, [0.1]),
+    lambda: spectrum("vertical", 1e5, [0.1]),
+    lambda: low_q("horizontal", 1e20),
+    lambda: low_q("vertical", 1e20),
+    lambda: low_q("vertical", 1e100),
+    lambda: spectrum("horizontal", 1e300, [0.1]),
+    lambda: spectrum("horizontal", anisotropy=40.0, q=[0.1]),
+])
+def test_too_anisotropic_fixed_points_are_refused(call):
+    """Beyond max P / min P = 1e16 the slow branch is rounding noise."""
+    with pytest.raises(ValueError, match="too anisotropic"):
+        call()
+
+
+def test_huge_wavenumbers_are_refused():
+    with pytest.raises(ValueError, match="q must satisfy"):
+        spectrum("horizontal", 2.0, [1e300])
+    assert np.all(np.isfinite(spectrum("horizontal", 2.0, [1e100])))

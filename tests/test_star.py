@@ -156,3 +156,12 @@ def test_public_api_is_exported():
     for name in ("slab", "spectrum", "response"):
         assert callable(getattr(dfcn, name))
         assert not isinstance(getattr(dfcn, name), types.ModuleType)
+
+
+@pytest.mark.parametrize("bad", ["abc", [1, 2, "x", 4, 5, 6], None])
+def test_non_numeric_P_names_P(bad):
+    """Regression: a non-numeric P raised numpy's 'could not convert
+    string to float' (or TypeError for None) without naming P."""
+    for f in (boltzmann, boltzmann_jacobian, lambda P: stress("vertical", P)):
+        with pytest.raises(ValueError, match="^P must"):
+            f(bad)
