@@ -11,7 +11,10 @@ Method
 With ``Q(q, z) = int p(x, z) exp(-i q x) dx`` each Fourier mode obeys
 Eq. linearh.  Only the ``m = len(star.top)`` decaying eigenmodes
 (``Re kappa_j < 0``, :func:`dfcn.spectrum.decaying_modes`) may appear, and
-their amplitudes follow from the ``m`` entering components::
+their amplitudes follow from the ``m`` entering components (for
+``rtol >= 1e-8`` from plain batched eig, ``decaying_modes(polish=False)``:
+its absolute error ``~ eps ||M||`` in ``kappa`` is a relative
+``~ z eps ||M||`` in the field)::
 
     Q(q, z) = V(q) diag(exp(kappa_j(q) z)) c(q),   V_top(q) c(q) = g_top(q),
 
@@ -112,6 +115,7 @@ __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
 
 _EPS = np.finfo(float).eps
 _RTOL_RANGE = (1e-12, 1e-1)
+_RTOL_POLISH = 1e-8     # below it the eigenvalues are polished (spectrum)
 _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth
 _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
 _CHUNK = 4_000_000       # complex entries of Q evaluated at once
@@ -426,6 +430,9 @@ class ResponseSolver:
         self.fixed_point = fp = _fixed(star, p, anisotropy, tilt)
         self.star = star
         self.top = np.array(star.top)
+        # Plain eig's absolute accuracy ~eps ||M|| in kappa costs a relative
+        # ~z eps ||M|| in the field: polish only for the tightest tolerances.
+        self._polish = self.rtol < _RTOL_POLISH
         self.branches = _slow_branches(fp)
         if np.any(self.branches.D <= 0):
             raise ValueError(
@@ -444,7 +451,7 @@ class ResponseSolver:
     def _modes(self, q):
         """kappa (nq, m) and B = V c (nq, 6, m) at nonzero q."""
         try:
-            dm = decaying_modes(self.fixed_point, q)
+            dm = decaying_modes(self.fixed_point, q, polish=self._polish)
         except ValueError as err:
             raise ValueError(f"{err}: the fixed point has no decaying "
                              "response for this star (check p / tilt)") from None

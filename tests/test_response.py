@@ -619,3 +619,22 @@ def test_flamant_extreme_coordinates():
             assert abs(got - float(want)) <= 1e-14 * abs(float(rad * r2))
     with pytest.raises(ValueError, match="x, z must not be so close"):
         flamant([0.0], [1e-320])
+
+
+@pytest.mark.parametrize("star,p,load", [("horizontal", 3.0, HH),
+                                         ("vertical", 1.01, V15),
+                                         (-0.3, 20.0, GaussianLoad({0: 1.0}, 0.3))])
+def test_lean_eigen_path_matches_polished(star, p, load):
+    """rtol >= 1e-8 uses plain eig (decaying_modes(polish=False)); its field
+    is within its own error estimate of the polished rtol = 1e-11 field,
+    from z = 0 to 1e3."""
+    lean = ResponseSolver(star, p, load, 1e-6)
+    tight = ResponseSolver(star, p, load, 1e-11)
+    assert not lean._polish and tight._polish
+    for z in [0.0, 0.3, 5.0, 1e3]:
+        half = 8.0 + 1.2 * z
+        x = np.linspace(-half, half, 801)
+        a, b = lean.evaluate(x, z), tight.evaluate(x, z)
+        err = np.abs(_stresses(a) - _stresses(b)).max() / np.abs(b.sigma_zz).max()
+        assert err <= a.error_estimate + b.error_estimate, (z, err)
+        assert a.error_estimate <= 1e-6

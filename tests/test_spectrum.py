@@ -12,6 +12,7 @@ import pytest
 
 import dfcn
 from dfcn.fixed import fixed_point, poisson_ratios
+from dfcn.linear import fourier_operator
 from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
                            _sort_rows, decaying_modes, low_q,
                            spectrum)
@@ -658,3 +659,47 @@ def test_huge_wavenumbers_are_refused():
     with pytest.raises(ValueError, match="q must satisfy"):
         spectrum("horizontal", 2.0, [1e300])
     assert np.all(np.isfinite(spectrum("horizontal", 2.0, [1e100])))
+
+
+# --------------------------------------------------------------------------
+# Lean path: decaying_modes(..., polish=False)
+# --------------------------------------------------------------------------
+
+def _norm_M(fp, q):
+    M = fourier_operator(fp, q).M
+    return np.sqrt(np.sum(np.abs(M) ** 2, axis=(1, 2)))
+
+
+@pytest.mark.parametrize("star", STARS)
+@pytest.mark.parametrize("p", [1 + 1e-9, 1.001, 1.5, 3.0, 10.0, 1e3, 1e4,
+                               0.5, 1.0])
+def test_lean_modes_absolute_accuracy(star, p):
+    """Plain eig where it is well conditioned: the same modes as the
+    accurate path to 1e3 * 16 eps ||M||; near-double roots (isotropic
+    cluster) and unresolved signs are polished, so the count is exact."""
+    fp = fixed_point(star, p)
+    acc = decaying_modes(fp, QLOG)
+    lean = decaying_modes(fp, QLOG, polish=False)
+    assert lean.kappa.shape == acc.kappa.shape
+    assert np.all(lean.kappa.real < 0)
+    bound = 1e3 * 16 * np.finfo(float).eps * _norm_M(fp, QLOG)
+    assert np.all(np.abs(lean.kappa - acc.kappa).max(axis=1) <= bound)
+    overlap = np.abs(np.einsum("qnm,qnm->qm", acc.vectors.conj(),
+                               lean.vectors))
+    assert np.all(np.abs(overlap - 1) < 1e-10)
+    assert np.allclose(np.linalg.norm(lean.vectors, axis=1), 1.0, rtol=1e-14)
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 3.0), ("vertical", 1.001),
+                                     (-0.3, 1e3)])
+def test_lean_modes_match_mpmath(star, p):
+    """Against 40-digit mpmath: absolute error of every decaying root below
+    1e3 * 16 eps ||M|| (the lean path's promise), also at q = 1e-8."""
+    fp = fixed_point(star, p)
+    qs = np.array([1e-8, 1e-4, 0.05, 1.0, 30.0])
+    dm = decaying_modes(fp, qs, polish=False)
+    bound = 1e3 * 16 * np.finfo(float).eps * _norm_M(fp, qs)
+    for i, ref in enumerate(mp_eigs(fp, qs, p=p)):
+        for kap in dm.kappa[i]:
+            d = min(abs(mp.mpc(kap) - r) for r in ref)
+            assert float(d) <= bound[i], (qs[i], kap)
