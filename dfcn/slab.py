@@ -143,7 +143,8 @@ from scipy.integrate import solve_bvp
 from scipy.optimize import brentq
 
 from ._checks import real_array, real_scalar
-from .star import Star, as_star, boltzmann, boltzmann_jacobian, stress
+from .star import (Star, Stress, as_star, boltzmann,
+                   boltzmann_jacobian)
 
 __all__ = ["SlabProfile", "slab"]
 
@@ -235,7 +236,7 @@ class SlabProfile:
         """The same solution evaluated at the depths ``z`` (no re-solve)."""
         z = _check_z(z, self.depth)
         P = self._evaluate(z)
-        sig = stress(self.star, P)
+        sig = _stress(self.star, P)
         err = self.error_estimate if self._estimate is None else \
             self._estimate(z, P)
         return replace(self, z=z, P=P, sigma_zz=sig.sigma_zz,
@@ -260,6 +261,30 @@ def _check_z(z, depth):
     return z
 
 
+def _scalar(name, value, *, low, high, low_open=False, allowed):
+    """:func:`real_scalar` with a fast path for a plain float in range (NaN
+    and inf fail the comparisons and take the checked path)."""
+    if type(value) is float and (low < value if low_open else
+                                 low <= value) and value <= high:
+        return value
+    return real_scalar(name, value, low=low, high=high, low_open=low_open,
+                       allowed=allowed)
+
+
+_STRESS_WEIGHTS = {}
+
+
+def _stress(star, P):
+    """:func:`dfcn.star.stress` of a ``(6, nz)`` float array, with the
+    weights ``(vz^2, vx^2, vx vz)`` of each star built once."""
+    w = _STRESS_WEIGHTS.get(star.phi)
+    if w is None:
+        w = _STRESS_WEIGHTS[star.phi] = np.stack(
+            [star.vz ** 2, star.vx ** 2, star.vx * star.vz])
+    out = w @ P
+    return Stress(out[0], out[1], out[2])
+
+
 def _face(star, name, value, face):
     """Entering densities of one face as ``{direction: float}``."""
     entering = star.entering(face)
@@ -279,15 +304,15 @@ def _face(star, name, value, face):
                     f"{entering})")
             if n in out:
                 raise ValueError(f"{name}: direction {n} given twice")
-            out[n] = real_scalar(f"{name}[{n}]", v, low=0.0,
-                                 high=_MAX_DENSITY, allowed=allowed)
+            out[n] = _scalar(f"{name}[{n}]", v, low=0.0,
+                             high=_MAX_DENSITY, allowed=allowed)
         missing = [n for n in entering if n not in out]
         if missing:
             raise ValueError(f"{name} must give the density of every entering "
                              f"direction {entering}; missing {missing}")
         return {n: out[n] for n in entering}
-    v = real_scalar(name, value, low=0.0, high=_MAX_DENSITY,
-                    allowed=allowed + " (or a mapping {direction: density})")
+    v = _scalar(name, value, low=0.0, high=_MAX_DENSITY,
+                allowed=allowed + " (or a mapping {direction: density})")
     return {n: v for n in entering}
 
 
@@ -352,10 +377,10 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
     star = as_star(star)
     top = _face(star, "top", top, "top")
     bottom = _face(star, "bottom", bottom, "bottom")
-    d = real_scalar("depth", depth, low=0.0, high=1e15, low_open=True,
-                    allowed="in (0, 1e15]")
-    tol = real_scalar("tol", tol, low=1e-11, high=1e-3,
-                      allowed="in [1e-11, 1e-3]")
+    d = _scalar("depth", depth, low=0.0, high=1e15, low_open=True,
+                allowed="in (0, 1e15]")
+    tol = _scalar("tol", tol, low=1e-11, high=1e-3,
+                  allowed="in [1e-11, 1e-3]")
     if not isinstance(fusion, (bool, np.bool_)):
         raise ValueError(f"fusion must be True or False; got {fusion!r}")
     fusion = bool(fusion)
@@ -391,18 +416,20 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
 def _finish(base, zz, grid, evaluate, *, message, estimate=None, **fields):
     z = grid if zz is None else zz
     P = evaluate(z)
-    if not np.all(np.isfinite(P)):  # pragma: no cover - guarded by design
+    # NaN propagates through min and max, so one pair checks finiteness.
+    lo, hi = float(P.min()), float(P.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):  # pragma: no cover
         raise RuntimeError("slab produced non-finite densities; please report")
     if estimate is not None:        # error_estimate of these very P(z)
         fields["error_estimate"] = estimate(z, P)
     # Non-negative to within the solution's own accuracy: a density that
     # should be exactly 0 (an entering one, say) may come out -1e-20.
     err = fields["error_estimate"]
-    slack = (min(err, 1e-6) if np.isfinite(err) else 0.0) + 64 * _EPS
-    physical = bool(np.all(P >= -slack * np.max(np.abs(P))))
+    slack = (min(err, 1e-6) if math.isfinite(err) else 0.0) + 64 * _EPS
+    physical = lo >= -slack * max(hi, -lo)
     if not physical and not message:
         message = "negative densities: unphysical solution"
-    sig = stress(base["star"], P)
+    sig = _stress(base["star"], P)
     return SlabProfile(z=z, P=P, sigma_zz=sig.sigma_zz, sigma_xx=sig.sigma_xx,
                        sigma_xz=sig.sigma_xz, physical=physical,
                        message=message, _evaluate=evaluate,
@@ -849,7 +876,7 @@ class _Closed:
         G, k = self.G, _k(self.G)
         P1, P3 = P[1], P[3]
         step = z[1:] - z[:-1]
-        if np.any(step < 0.0):
+        if (step < 0.0).any():
             order = np.argsort(z, kind="stable")
             z, P1, P3 = z[order], P1[order], P3[order]
             step = z[1:] - z[:-1]
@@ -877,14 +904,14 @@ class _Closed:
             num = P0 + S * (1.0 - hGP)
             den = 1.0 - (P0 - hG) * S
             phi = num / den
-            aden = np.abs(den)
-            den2 = aden * aden
+            den2 = den * den
             scale = np.abs(Pn) + np.abs(1.0 + cS2) / den2 * P0
             miss = np.abs(Pn - phi)
             raw = miss / scale
-            worst = float(np.max(raw, where=np.isfinite(raw), initial=0.0))
+            worst = _finite_max(raw)
             if worst <= floor:          # bounds the defect: nothing to refine
                 return worst
+            aden = np.abs(den)
             if self.branch == "tan":
                 aT = np.abs(T)
                 # 1 + condition number of tan, x (1 + T^2)/|T|.
@@ -899,8 +926,7 @@ class _Closed:
             ) / aden + np.abs((P0 * (P0 - G) + 1.0) * S) / den2 * xcond \
                 + 16.0 * _TINY
             defect = (miss - rnd) / scale
-            worst = float(np.max(defect, where=np.isfinite(defect),
-                                 initial=0.0))
+            worst = _finite_max(defect)
         return worst
 
     def grid(self):
@@ -940,8 +966,10 @@ class _Closed:
             P1, P3 = getattr(self, "_eval_" + self.branch)(t, u)
             if D.swapped:
                 P1, P3 = P3, P1
-            P1 = np.where(z == 0.0, D.a, P1)
-            P3 = np.where(z == D.d, D.b, P3)
+            # The entering densities exactly at their faces (P1, P3 are
+            # fresh arrays of the branch evaluators).
+            P1[z == 0.0] = D.a
+            P3[z == D.d] = D.b
         G = self.G
         return _assemble(P1, P3, (G + P1 * P3) / (1.0 + G))
 
@@ -950,7 +978,8 @@ class _Closed:
         """``P' = k (P - s)(P - 1/s)`` from ``P(0) = c`` after ``x = 2 k g t``.
 
         ``s - c = exp(log_sc) > 0``, ``x >= 0``: the contracting direction;
-        all terms positive.  ``exp(-x)`` and ``s - c`` are scaled together
+        all terms positive.  ``c``, ``log_sc`` may be columns, one per row
+        of ``x``.  ``exp(-x)`` and ``s - c`` are scaled together
         so neither underflow nor overflow can occur.
         """
         p = self.params
@@ -963,8 +992,10 @@ class _Closed:
     def _eval_tanh(self, t, u):
         D, p = self.D, self.params
         xs = _k(self.G) * p.twogam
-        P1 = self._riccati(D.M, p.log_sM, xs * t)
-        P3 = self._riccati(D.m, p.log_s_m, xs * u)
+        # P1 from the top and P3 from the bottom in one pass (rows).
+        P1, P3 = self._riccati(np.array([[D.M], [D.m]]),
+                               np.array([[p.log_sM], [p.log_s_m]]),
+                               xs * np.concatenate((t, u)).reshape(2, -1))
         # The larger of the two from G - smaller: sigma_zz exactly constant,
         # the smaller one (down to 1/s) keeps its relative accuracy.
         big1 = P1 >= P3
@@ -987,10 +1018,10 @@ class _Closed:
         C = (beta - th1_0) / kg
         top = t <= C
         th = np.where(top, th1_0 + kg * t, th3_d + kg * u)
-        Pn = np.sin(th) / (g * np.cos(th) + 0.5 * G * np.sin(th))
-        P1 = np.where(top, Pn, G - Pn)
-        P3 = np.where(top, G - Pn, Pn)
-        return P1, P3
+        sin = np.sin(th)
+        Pn = sin / (g * np.cos(th) + 0.5 * G * sin)
+        Po = G - Pn
+        return np.where(top, Pn, Po), np.where(top, Po, Pn)
 
     def _eval_rational(self, t, u):
         # G = 2, P' = k2 (P - 1)^2: P3 from the bottom (m < 1 always here).
@@ -999,6 +1030,14 @@ class _Closed:
         q = D.one_m
         P3 = D.m + x * q * q / (1.0 + q * x)
         return 2.0 - P3, P3
+
+
+def _finite_max(x):
+    """``max(0, largest finite element of x)`` (NaN and inf are skipped)."""
+    worst = float(x.max())
+    if math.isfinite(worst):    # then no element is NaN or inf
+        return max(worst, 0.0)
+    return float(np.max(x, where=np.isfinite(x), initial=0.0))
 
 
 def _kind(D):

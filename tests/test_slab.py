@@ -593,3 +593,21 @@ def test_linear_theory_keeps_the_non_convergence_message():
              fusion=False)
     assert not p.converged and p.error_estimate == math.inf
     assert "did not converge" in p.message
+
+
+@pytest.mark.parametrize("star, top, bottom, d", [
+    ("horizontal", 3.0, 0.5, 4.0),              # closed form (tanh)
+    ("horizontal", 0.5, 0.25, 10.0),            # closed form (tan)
+    ("horizontal", {0: 2.0, 1: 1.0}, 0.5, 2.0),  # collocation
+    ("vertical", 4.0, 4.0, 3.0),                # collocation
+    (-0.3, 1.5, 0.5, 2.0),                      # a general star
+])
+def test_stress_fields_are_the_stress_of_the_densities(star, top, bottom, d):
+    # The profile's stress uses cached per-star weights; it must be exactly
+    # dfcn.star.stress of the returned P (also after .at).
+    prof = slab(star, top, bottom, d)
+    for p in (prof, prof.at(np.linspace(0.0, d, 9))):
+        sig = dfcn.stress(p.star, p.P)
+        assert np.array_equal(p.sigma_zz, sig.sigma_zz)
+        assert np.array_equal(p.sigma_xx, sig.sigma_xx)
+        assert np.array_equal(p.sigma_xz, sig.sigma_xz)
