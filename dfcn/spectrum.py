@@ -67,7 +67,7 @@ coefficients are real, conjugate pairs stay exact through Newton, and in
 every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
 pair at full relative accuracy as ``q -> 0``.  The sorted ``|q|`` are
 solved in levels: anchors (every 256th point) by the companion matrices
-and Newton; each finer level (stride / 8) from its nearer coarser point by
+and Newton; each finer level (stride / 16) from its nearer coarser point by
 ``kappa + kappa' dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps,
 vectorised Horner on ``(k, nq)`` arrays.  A row is trusted only if Newton
 converged (correction at rounding level, or the quadratic estimate
@@ -100,10 +100,12 @@ near the isotropic point they differ by up to 1.3e-12 (horizontal star,
 Speed: the accurate path costs 1 - 2 times a batched LAPACK ``eigvals``,
 about the same as a Python loop of ``eigvals`` (which at ``q = 1e-8`` is
 wrong in the 8th digit of the slow pair and in the sign of its real part
-for ``p >~ 1e3``).  The fast path costs about 1 - 2 microseconds per
-wavenumber: for 1e4 wavenumbers at ``p = 3`` it is 10 - 18 times faster
-than the loop on a loaded 2-core machine (see the report of the benchmark
-engineer for the measured ratios).
+for ``p >~ 1e3``).  The fast path costs about 0.9 - 1.4 microseconds per
+wavenumber: for the benchmark's 1e4 wavenumbers (horizontal ``p = 3``,
+vertical ``p = 2``) it is 13 - 15 times faster than the loop on a loaded
+2-core machine (see the report of the benchmark engineer for the measured
+ratios); most of it is the vectorised Horner evaluation in Newton's
+iteration on the finest level.
 
 Low-q theory (``low_q``)
 -------------------------
@@ -680,7 +682,7 @@ _PERMS = np.array(list(itertools.permutations(range(6))))
 _PERM_SIGN = np.round(np.linalg.det(np.eye(6)[_PERMS]))
 _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
-_LEVEL_RATIO = 8     # stride ratio of successive continuation levels
+_LEVEL_RATIO = 16    # stride ratio of successive continuation levels
 _COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
 _Q_FAST = 1e15       # larger |q| go to the accurate path (q^6 range)
 
@@ -772,11 +774,15 @@ def _horner(e, z, p=None, d=None):
     """
     k = e.shape[0]
     p = np.add(z, e[k - 1], out=p)
-    if d is None:
-        d = np.ones_like(z)
-    else:
+    if k == 1:
+        if d is None:
+            return p, np.ones_like(z)
         d.fill(1.0)
-    for j in range(k - 2, -1, -1):
+        return p, d
+    d = np.add(z, p, out=d)          # first step of d = d z + p, d = 1
+    p *= z
+    p += e[k - 2]
+    for j in range(k - 3, -1, -1):
         d *= z
         d += p
         p *= z
@@ -909,10 +915,11 @@ def _anchors(fp, e, habs, q):
 
 
 def _continuation(fp, A, Aabs, qs):
-    """Roots (k, n) at the sorted ``qs > 0`` by levels of continuation.
+    """Roots (k, n) at ``qs[perm]`` (``qs > 0`` sorted) by levels of
+    continuation; returns them and ``perm`` (scattered once by the caller).
 
     Level 0 (every ``stride``-th point and the last) comes from
-    :func:`_anchors`; level ``l`` (stride / 8 ** l) is seeded from its
+    :func:`_anchors`; level ``l`` (stride / 16 ** l) is seeded from its
     nearer neighbour on level ``l - 1`` by ``kappa + kappa' dq`` (or from
     the other one if that fails) and polished by :func:`_newton`.  Points
     that fail :func:`_trusted` use the accurate path :func:`_roots`.  The
@@ -944,7 +951,7 @@ def _continuation(fp, A, Aabs, qs):
     if failed > 0.5:
         # The polynomial is worse conditioned than M almost everywhere
         # (close pairs of large roots, p >~ 1e2): use the accurate path.
-        return _roots(fp, qs).T
+        return _roots(fp, qs).T, np.arange(n)
     for lv in range(1, len(strides)):
         par_sl = slice(0, off[lv])
         e, de = _monic(A, Aabs, ql[par_sl], derivative=True)
@@ -984,9 +991,7 @@ def _continuation(fp, A, Aabs, qs):
     redo = np.flatnonzero(~accept)
     if redo.size:
         z[:, redo] = _roots(fp, ql[redo]).T
-    out = np.empty_like(z)
-    out[:, perm] = z
-    return out
+    return z, perm
 
 
 def _roots_fast(fp, q):
@@ -994,7 +999,7 @@ def _roots_fast(fp, q):
 
     The ``|q|`` are sorted; anchors (every ``_LEVEL0``-th, at least 16 of
     them) come from the companion matrices of the characteristic
-    polynomial, Newton-polished; each finer level (stride / 8) is seeded by
+    polynomial, Newton-polished; each finer level (stride / 16) is seeded by
     the first-order Taylor step ``kappa + kappa' dq`` from its nearest
     coarser point and polished by Newton on the polynomial.  Rows that do
     not converge, whose roots fail Vieta's product (a root found twice), or
@@ -1012,7 +1017,8 @@ def _roots_fast(fp, q):
     pos = np.flatnonzero(~direct)
     if pos.size:
         order = pos[np.argsort(qa[pos], kind="stable")]
-        out[order] = _continuation(fp, A, Aabs, qa[order]).T
+        z, perm = _continuation(fp, A, Aabs, qa[order])
+        out[order[perm]] = z.T
     neg = q < 0
     if np.any(neg):
         out[neg] = np.conj(out[neg])
