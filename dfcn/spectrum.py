@@ -386,16 +386,24 @@ def _deflation_cached(star, P_bytes, logP_bytes, symmetric):
                       symmetric=symmetric, mirror_basis=V)
 
 
-def _deflation(fp):
+def _cache_key(fp):
+    """Arguments of the per-fixed-point caches: ``(star, P, log P, sym)``.
+
+    For a mirror-symmetric fixed point the densities are symmetrised exactly,
+    so that conjugate pairs of roots come out exactly conjugate.
+    """
     sym = _is_mirror_symmetric(fp)
-    P = fp.P
-    logP = fp.log_P
+    P, logP = fp.P, fp.log_P
     if sym:
         mir = list(fp.star.mirror)
         P = 0.5 * (P + P[mir])
         logP = 0.5 * (logP + logP[mir])
-    return _deflation_cached(fp.star, np.ascontiguousarray(P).tobytes(),
-                             np.ascontiguousarray(logP).tobytes(), sym)
+    return (fp.star, np.ascontiguousarray(P).tobytes(),
+            np.ascontiguousarray(logP).tobytes(), sym)
+
+
+def _deflation(fp):
+    return _deflation_cached(*_cache_key(fp))
 
 
 def _blocks(df, q, kappa):
@@ -734,14 +742,7 @@ def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
 
 
 def _bivariate(fp):
-    sym = _is_mirror_symmetric(fp)
-    P, logP = fp.P, fp.log_P
-    if sym:
-        mir = list(fp.star.mirror)
-        P = 0.5 * (P + P[mir])
-        logP = 0.5 * (logP + logP[mir])
-    return _bivariate_cached(fp.star, np.ascontiguousarray(P).tobytes(),
-                             np.ascontiguousarray(logP).tobytes(), sym)
+    return _bivariate_cached(*_cache_key(fp))
 
 
 def _monic(A, Aabs, q, *, derivative=False):
