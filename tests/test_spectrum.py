@@ -303,9 +303,12 @@ def test_negative_q_is_conjugate(star):
                        atol=0)
 
 
+@pytest.mark.parametrize("grid", ["coarse", "dense"])
 @pytest.mark.parametrize("star", ["horizontal", "vertical"])
-def test_mirror_symmetric_rows_closed_under_conjugation(star):
-    w = spectrum(star, 2.0, QLOG)
+def test_mirror_symmetric_rows_closed_under_conjugation(star, grid):
+    """Exact conjugate closure, on the accurate path (131 wavenumbers) and
+    on the fast polynomial path (3000 wavenumbers)."""
+    w = spectrum(star, 2.0, QLOG if grid == "coarse" else Q_LOG)
     wc = np.conj(w)
     order = np.lexsort((wc.imag, wc.real), axis=-1)
     assert np.array_equal(np.take_along_axis(wc, order, axis=1), w)
@@ -614,14 +617,6 @@ def test_fast_path_dense_grid_matches_mpmath(star, p):
     for r in sorted(rr, key=abs)[:2]:
         got = slow[np.argmin(np.abs(slow - complex(r)))]
         assert abs(got.real - float(r.real)) < 1e-9 * abs(float(r.real))
-
-
-@pytest.mark.parametrize("star", ["horizontal", "vertical"])
-def test_fast_path_rows_closed_under_conjugation(star):
-    w = spectrum(star, 2.0, Q_LOG)
-    wc = np.conj(w)
-    order = np.lexsort((wc.imag, wc.real), axis=-1)
-    assert np.array_equal(np.take_along_axis(wc, order, axis=1), w)
 
 
 def test_fast_path_permutation_sign_zero_and_huge_q():
