@@ -69,16 +69,22 @@ pair at full relative accuracy as ``q -> 0``.  The sorted ``|q|`` are
 solved in levels: anchors (every 256th point) by the companion matrices
 and Newton; each finer level (stride / 16) from its nearer coarser point by
 ``kappa + kappa' dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps,
-vectorised Horner on ``(k, nq)`` arrays.  A row is trusted only if Newton
-converged (correction at rounding level, or the quadratic estimate
-``r_n^(3/2) / r_(n-1)`` of the remaining error below eps), the product of
-its roots is ``(-1)^k e_0`` (no root found twice) and the rounding bound
-``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of every root is
-below 3e-13; the others (collisions of two real roots, near-double roots,
+vectorised Horner on ``(k, n)`` blocks of 16384 roots (so that the
+temporaries stay in cache; complex divisions as ``p conj(d) / |d|^2``).
+Short batches of quartics (the horizontal star, up to 1500 wavenumbers)
+skip the levels: Ferrari's formulas seed Newton directly, the slow pair
+from the low-q series where that is more accurate.  A row is trusted only
+if Newton converged (correction at rounding level, or the quadratic
+estimate ``r_n^(3/2) / r_(n-1)`` of the remaining error below eps, or a
+residual within 8 times the rounding bound of its evaluation), the
+product of its roots is ``(-1)^k e_0`` (no root found twice) and the
+rounding bound ``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of
+every root is below 3e-13; the others (collisions of two real roots, near-double roots,
 close pairs of large roots, where the polynomial is worse conditioned than
-``M``) go to the accurate path, as do ``q = 0`` and ``|q| > 1e15``; if more
-than half of the anchors fail, all rows do.  Of 1e4 wavenumbers (``q`` in
-``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6% fall back for
+``M``) go to the accurate path (all of them in one call at the end; a
+failed point is not used as a seed), as do ``q = 0`` and ``|q| > 1e15``;
+if more than half of the anchors fail, all rows do.  Of 1e4 wavenumbers
+(``q`` in ``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6% fall back for
 ``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the horizontal star at
 ``p >~ 100`` (nearly degenerate pairs of fast roots, relative separation
 ``~ 1/P``) and the vertical one at ``p >~ 10`` mostly, or entirely, fall
@@ -692,6 +698,9 @@ _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
 _COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
+_BLOCK = 16384       # roots per block of the continuation (cache-sized)
+_DIRECT_MAX = 1500   # up to this many q, quartics (k = 4) are solved directly
+_OMEGA = complex(-0.5, 0.5 * 3 ** 0.5)   # cube root of unity
 _Q_FAST = 1e15       # larger |q| go to the accurate path (q^6 range)
 
 
@@ -757,15 +766,18 @@ def _monic(A, Aabs, q, *, derivative=False):
     c = np.empty((k + 1, q.size), dtype=complex)
     c.real = np.ascontiguousarray(Ai.real) @ Q   # exact zeros keep the
     c.imag = np.ascontiguousarray(Ai.imag) @ Q   # parity in s = i q
-    e = c[:k] / c[k]
+    # 1 / c_k once per column: complex division costs several
+    # multiplications (a rounding more than c_j / c_k, well inside the
+    # rounding bound of the roots).
+    inv = 1.0 / c[k]
+    e = c[:k] * inv
     if not derivative:
-        ck = np.sqrt(c[k].real ** 2 + c[k].imag ** 2)
-        return e, (Aabs.T @ Q) / ck
+        return e, (Aabs.T @ Q) * np.sqrt(inv.real ** 2 + inv.imag ** 2)
     Ad = Ai[:, 1:] * np.arange(1, 7)
     dc = np.empty((k + 1, q.size), dtype=complex)
     dc.real = np.ascontiguousarray(Ad.real) @ Q[:6]
     dc.imag = np.ascontiguousarray(Ad.imag) @ Q[:6]
-    return e, (dc[:k] - e * dc[k]) / c[k]
+    return e, (dc[:k] - e * dc[k]) * inv
 
 
 def _horner(e, z, p=None, d=None):
@@ -794,7 +806,31 @@ def _horner(e, z, p=None, d=None):
 def _workspace(k, n):
     """Buffers for :func:`_newton`."""
     return tuple(np.empty((k, n), dtype=t) for t in (complex,) * 3
-                 + (float,) * 3)
+                 + (float,) * 5)
+
+
+def _abs2(x, out, tmp):
+    """``|x|^2`` into ``out`` (real arithmetic; ``tmp`` a real buffer)."""
+    np.multiply(x.real, x.real, out=out)
+    np.multiply(x.imag, x.imag, out=tmp)
+    out += tmp
+    return out
+
+
+def _divide(p, d, out, d2, tmp):
+    """``out = p / d`` as ``p conj(d) / |d|^2`` and ``d2 = |d|^2``.
+
+    NumPy's complex division (Smith's algorithm) costs about four complex
+    multiplications; this is within a few ulps of it for the moduli that
+    occur here (``|d|^2`` stays far from overflow for ``|q| <= _Q_FAST``;
+    non-finite results only flag a column as not converged).
+    """
+    _abs2(d, d2, tmp)
+    np.conjugate(d, out=out)
+    out *= p
+    np.reciprocal(d2, out=tmp)
+    out *= tmp
+    return out
 
 
 def _newton(e, z, *, blind=2, extra=3, work=None):
@@ -807,32 +843,33 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     steps are taken by every column (no bookkeeping), at most ``extra``
     more by the others (a column still moving then is close to a multiple
     root, for the accurate path).  ``work``: optional buffers (three
-    complex, three real, shape (k, >= n)).  Returns the roots (``z`` is
-    overwritten), ``|g'|^2`` at them and a flag per column.
+    complex, five real, shape (k, >= n)).  Returns the roots (``z`` is
+    overwritten), ``|g'|^2`` at them, a flag per column and the last
+    squared relative correction of every root.
     """
     n = z.shape[1]
     ok = np.zeros(n, dtype=bool)
     d2 = np.zeros(z.shape)
+    rlast = np.full(z.shape, np.inf)
     eps2 = _EPS * _EPS
     ids, za, ea = np.arange(n), z, e
     conv = np.zeros(z.shape, dtype=bool)
     if work is None:
         work = _workspace(*z.shape)
-    p, d, w, r, prev, tmp = (b[:, :n] for b in work)
+    p, d, w, r, prev, tmp, dd, den = (b[:, :n] for b in work)
     have_prev = False
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for it in range(blind + extra):
             _horner(ea, za, p, d)
-            np.divide(p, d, out=w)
+            _divide(p, d, w, dd, tmp)
             za -= w
             if it < blind - 2:
                 continue
             r, prev = prev, r
             have_prev = it > blind - 2 and it > 0
-            np.divide(w, za, out=w)
-            np.multiply(w.real, w.real, out=r)
-            np.multiply(w.imag, w.imag, out=tmp)
-            r += tmp
+            # r = |w / z|^2 (z the new iterate)
+            _abs2(w, r, tmp)
+            r /= _abs2(za, den, tmp)
             if it < blind - 1:
                 continue
             conv |= r <= 16 * eps2
@@ -847,9 +884,13 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
                 continue
             # Store every active column (the unfinished ones are
             # overwritten when they finish; NaN ones never do).
-            if za is not z:
+            if za is z:
+                d2[:] = dd
+                rlast[:] = r
+            else:
                 z[:, ids] = za
-            d2[:, ids] = d.real * d.real + d.imag * d.imag
+                d2[:, ids] = dd
+                rlast[:, ids] = r
             ok[ids[done]] = True
             keep = ~done
             if not keep.any():
@@ -859,14 +900,25 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
                                         r[:, keep], conv[:, keep])
                 m = ids.size
                 p, d, w = (b[:, :m] for b in work[:3])
-                prev, tmp = work[4][:, :m], work[5][:, :m]
-    return z, d2, ok
+                prev, tmp, dd, den = (b[:, :m] for b in work[4:])
+        else:
+            # Columns still moving: their last iterate, |g'|^2 and
+            # correction (for the rounding-level test of _trusted).
+            if za is not z:
+                z[:, ids] = za
+            d2[:, ids] = dd
+            rlast[:, ids] = r
+    return z, d2, ok, rlast
 
 
-def _trusted(e, habs, z, d2):
+def _trusted(e, habs, z, d2, r=None):
     """Columns whose roots are the full set (Vieta's product), and
-    of those, the ones whose rounding bound ``eps sum_j |e_j| |z|^j / (|z|
-    |g'(z)|)`` is below ``_COND_MAX`` for every root."""
+    of those, the ones whose rounding bound ``b = eps sum_j |e_j| |z|^j /
+    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root.  With ``r`` (the
+    last squared relative Newton corrections) also the columns where every
+    correction is within ``8 b``: Newton has reached the rounding level of
+    the evaluation (seeds already accurate to rounding, whose corrections
+    are noise and cannot shrink quadratically)."""
     k = z.shape[0]
     az = np.sqrt(z.real * z.real + z.imag * z.imag)
     good = (np.abs(np.prod(z, axis=0) - (-1) ** k * e[0])
@@ -877,9 +929,14 @@ def _trusted(e, habs, z, d2):
         h *= az
     h += habs[0]
     with np.errstate(over="ignore", invalid="ignore"):
-        h *= _EPS / _COND_MAX
-        cond_ok = (h * h <= az * az * d2).all(axis=0)
-    return good, good & cond_ok
+        h *= _EPS
+        h *= h                                   # (eps sum |e_j| |z|^j)^2
+        den = az * az * d2
+        cond_ok = (h <= (_COND_MAX * _COND_MAX) * den).all(axis=0)
+        if r is None:
+            return good, good & cond_ok
+        noise = (r * den <= 64.0 * h).all(axis=0)
+    return good, good & cond_ok, noise
 
 
 def _root_slope(e, de, z):
@@ -893,10 +950,9 @@ def _root_slope(e, de, z):
     return -gq / d
 
 
-def _anchors(fp, e, habs, q):
-    """Roots (k, m) from the companion matrices of ``g``, Newton-polished;
-    points that fail the checks of :func:`_trusted` use the accurate path.
-    Also returns the fraction of those."""
+def _anchors(e, habs):
+    """Roots (k, m) from the companion matrices of ``g``, Newton-polished,
+    and the columns that pass the checks of :func:`_trusted`."""
     k, m = e.shape
     comp = np.zeros((m, k, k), dtype=complex)
     comp[:, 0, :] = -e[::-1].T
@@ -907,12 +963,10 @@ def _anchors(fp, e, habs, q):
         z = np.linalg.eigvals(comp.real).T.astype(complex)
     else:
         z = np.linalg.eigvals(comp).T
-    z, d2, ok = _newton(e, z, blind=0, extra=8)
-    _, trusted = _trusted(e, habs, z, d2)
-    redo = np.flatnonzero(~(ok & trusted))
-    if redo.size:
-        z[:, redo] = _roots(fp, q[redo]).T
-    return z, redo.size / m
+    z, d2, ok, r = _newton(e, z, blind=0, extra=8)
+    good, trusted, noise = _trusted(e, habs, z, d2, r)
+    ok |= noise
+    return z, ok & good, ok & trusted
 
 
 def _continuation(fp, A, Aabs, qs):
@@ -921,11 +975,13 @@ def _continuation(fp, A, Aabs, qs):
 
     Level 0 (every ``stride``-th point and the last) comes from
     :func:`_anchors`; level ``l`` (stride / 16 ** l) is seeded from its
-    nearer neighbour on level ``l - 1`` by ``kappa + kappa' dq`` (or from
-    the other one if that fails) and polished by :func:`_newton`.  Points
-    that fail :func:`_trusted` use the accurate path :func:`_roots`.  The
-    points are stored level after level, so that every level is a
-    contiguous slice.
+    nearer neighbour on level ``l - 1`` by ``kappa + kappa' dq`` (from the
+    other one if that one failed, or if the first try fails) and polished
+    by :func:`_newton`, in blocks of ``_BLOCK`` roots so that the
+    temporaries stay in cache.  Points that fail :func:`_trusted` are
+    recomputed at the end, all in one call of the accurate path
+    :func:`_roots`.  The points are stored level after level, so that every
+    level is a contiguous slice.
     """
     k = A.shape[1] - 1
     n = qs.size
@@ -943,56 +999,144 @@ def _continuation(fp, A, Aabs, qs):
     ql = qs[perm]
     z = np.empty((k, n), dtype=complex)
     dk = np.empty((k, n), dtype=complex)
-    usable = np.ones(n, dtype=bool)
-    accept = np.ones(n, dtype=bool)
-    e_all, habs_all = _monic(A, Aabs, ql)
-    work = _workspace(k, int(np.max(np.diff(off))))
-    z[:, :off[1]], failed = _anchors(fp, e_all[:, :off[1]],
-                                     habs_all[:, :off[1]], ql[:off[1]])
-    if failed > 0.5:
+    usable = np.empty(n, dtype=bool)
+    accept = np.empty(n, dtype=bool)
+    sl = slice(0, off[1])
+    e, habs = _monic(A, Aabs, ql[sl])
+    z[:, sl], usable[sl], accept[sl] = _anchors(e, habs)
+    if np.count_nonzero(~accept[sl]) > 0.5 * off[1]:
         # The polynomial is worse conditioned than M almost everywhere
         # (close pairs of large roots, p >~ 1e2): use the accurate path.
         return _roots(fp, qs).T, np.arange(n)
+    cols = max(64, _BLOCK // k)
+    work = _workspace(k, min(cols, int(np.max(np.diff(off)))))
     for lv in range(1, len(strides)):
         par_sl = slice(0, off[lv])
         e, de = _monic(A, Aabs, ql[par_sl], derivative=True)
-        dk[:, par_sl] = _root_slope(e, de, z[:, par_sl])
-        sl = slice(off[lv], off[lv + 1])
-        i = perm[sl]                                     # sorted indices
+        with np.errstate(all="ignore"):      # failed parents are not used
+            dk[:, par_sl] = _root_slope(e, de, z[:, par_sl])
         ps = strides[lv - 1]
-        lo = i - i % ps
-        hi = np.minimum(lo + ps, n - 1)
-        lo, hi = where[lo], where[hi]
-        near_lo = ql[sl] - ql[lo] <= ql[hi] - ql[sl]
-        par = np.where((near_lo & usable[lo]) | ~usable[hi], lo, hi)
-        seed = z[:, par] + dk[:, par] * (ql[sl] - ql[par])
-        zn, d2, ok = _newton(e_all[:, sl], seed, work=work)
-        good, trusted = _trusted(e_all[:, sl], habs_all[:, sl], zn, d2)
-        z[:, sl] = zn
-        usable[sl] = ok & good
-        accept[sl] = ok & trusted
-        # Second try from the other neighbour (e.g. seeds on the wrong side
-        # of a collision of two real roots).
-        retry = ~usable[sl] & usable[np.where(par == lo, hi, lo)]
-        if retry.any():
-            r = np.flatnonzero(retry) + off[lv]
-            alt = np.where(par == lo, hi, lo)[retry]
-            seed = z[:, alt] + dk[:, alt] * (ql[r] - ql[alt])
-            zn, d2, ok = _newton(e_all[:, r], seed, work=work)
-            good, trusted = _trusted(e_all[:, r], habs_all[:, r], zn, d2)
-            z[:, r] = zn
-            usable[r] = ok & good
-            accept[r] = ok & trusted
-        if lv < len(strides) - 1:
-            # Failed points are parents of the next level: fix them now.
-            fix = np.flatnonzero(~usable[sl]) + off[lv]
-            if fix.size:
-                z[:, fix] = _roots(fp, ql[fix]).T
-                usable[fix] = accept[fix] = True
+        for start in range(off[lv], off[lv + 1], cols):
+            sl = slice(start, min(start + cols, off[lv + 1]))
+            e, habs = _monic(A, Aabs, ql[sl])
+            i = perm[sl]                                 # sorted indices
+            lo = i - i % ps
+            hi = np.minimum(lo + ps, n - 1)
+            lo, hi = where[lo], where[hi]
+            near_lo = ql[sl] - ql[lo] <= ql[hi] - ql[sl]
+            first = (near_lo & usable[lo]) | ~usable[hi]
+            par = np.where(first, lo, hi)
+            alt = np.where(first, hi, lo)
+            seed = z[:, par] + dk[:, par] * (ql[sl] - ql[par])
+            zn, d2, ok, rl = _newton(e, seed, work=work)
+            good, trusted, noise = _trusted(e, habs, zn, d2, rl)
+            ok |= noise
+            z[:, sl] = zn
+            usable[sl] = ok & good
+            accept[sl] = ok & trusted
+            # Second try from the other neighbour (e.g. seeds on the wrong
+            # side of a collision of two real roots).
+            retry = np.flatnonzero(~usable[sl] & usable[alt])
+            if retry.size:
+                r = retry + start
+                a = alt[retry]
+                seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
+                zn, d2, ok, rl = _newton(e[:, retry], seed, work=work)
+                good, trusted, noise = _trusted(e[:, retry], habs[:, retry],
+                                                zn, d2, rl)
+                ok |= noise
+                z[:, r] = zn
+                usable[r] = ok & good
+                accept[r] = ok & trusted
     redo = np.flatnonzero(~accept)
     if redo.size:
         z[:, redo] = _roots(fp, ql[redo]).T
     return z, perm
+
+
+def _sqrt_aligned(x, ref):
+    """``sqrt(x)`` with the sign making ``Re(conj(ref) sqrt(x)) >= 0``, so
+    that ``ref + sqrt(x)`` does not cancel."""
+    r = np.sqrt(x)
+    return np.where((ref.real * r.real + ref.imag * r.imag) < 0, -r, r)
+
+
+def _quartic(e):
+    """Roots (4, n) of ``z^4 + e_3 z^3 + e_2 z^2 + e_1 z + e_0`` (columns).
+
+    Ferrari's method: with ``z = y - e_3/4`` the depressed quartic
+    ``y^4 + a y^2 + b y + c`` is ``(y^2 + m)^2 - (s y - b/(2 s))^2`` for
+    ``s^2 = 2 m - a`` and ``m`` a root of the resolvent cubic
+    ``8 m^3 - 4 a m^2 - 8 c m + 4 a c - b^2`` (Cardano; the root with the
+    largest ``|s|``), and each quadratic is solved without cancellation.
+    Only starting values: :func:`_newton` polishes them and
+    :func:`_trusted` checks the result (near multiple roots the formulas
+    lose accuracy; non-finite values there just fail the checks).
+    """
+    e3, e2, e1, e0 = e[3], e[2], e[1], e[0]
+    sh = 0.25 * e3
+    sh2 = sh * sh
+    a = e2 - 6.0 * sh2
+    b = e1 - 2.0 * e2 * sh + 8.0 * sh2 * sh
+    c = e0 - e1 * sh + e2 * sh2 - 3.0 * sh2 * sh2
+    # Resolvent, monic: m^3 + A2 m^2 + A1 m + A0; m = t - A2 / 3.
+    A2, A1, A0 = -0.5 * a, -c, 0.5 * a * c - 0.125 * b * b
+    P = A1 - A2 * A2 / 3.0
+    Q = (2.0 / 27.0) * A2 * A2 * A2 - A2 * A1 / 3.0 + A0
+    hq = 0.5 * Q
+    u = np.power(-hq - _sqrt_aligned(hq * hq + P * P * P / 27.0, hq),
+                 1.0 / 3.0)
+    small = u == 0
+    u = np.where(small, 1.0, u)
+    v = np.where(small, 0.0, -P / (3.0 * u))
+    u = np.where(small, 0.0, u)
+    best_s, best = None, None
+    for w in (1.0, _OMEGA, _OMEGA.conjugate()):
+        m = u * w + v / w - A2 / 3.0
+        s2 = 2.0 * m - a
+        s_abs = np.abs(s2)
+        if best is None:
+            best_s, best_m, best = s2, m, s_abs
+        else:
+            take = s_abs > best
+            best_s = np.where(take, s2, best_s)
+            best_m = np.where(take, m, best_m)
+            best = np.maximum(best, s_abs)
+    sq = np.sqrt(best_s)
+    t = b / (2.0 * sq)
+    z = np.empty((4,) + e3.shape, dtype=complex)
+    for i, sgn in enumerate((1.0, -1.0)):
+        # y^2 - sgn s y + (m + sgn t) = 0
+        B = -sgn * sq
+        C = best_m + sgn * t
+        y1 = -0.5 * (B + _sqrt_aligned(B * B - 4.0 * C, B))
+        y2 = C / y1
+        z[2 * i] = y1 - sh
+        z[2 * i + 1] = y2 - sh
+    return z
+
+
+def _roots_direct(fp, df, A, Aabs, q):
+    """All 4 roots (4, n) at ``q > 0`` from :func:`_quartic`, Newton-polished
+    (no continuation: cheaper for short batches); rows that fail
+    :func:`_trusted` take the accurate path :func:`_roots`."""
+    e, habs = _monic(A, Aabs, q)
+    with np.errstate(all="ignore"):
+        z = _quartic(e)
+    # The slow pair ~ i c q is below the formulas' rounding for small q:
+    # seed it with the low-q series where that is accurate.
+    z = _seed_slow(df, q, z.T,
+                   np.zeros((q.size, 4), dtype=bool))[0].T.copy()
+    z, d2, ok, r = _newton(e, z, blind=2, extra=4)
+    _, trusted, noise = _trusted(e, habs, z, d2, r)
+    redo = np.flatnonzero(~((ok | noise) & trusted))
+    if redo.size:
+        z[:, redo] = _roots(fp, q[redo]).T
+    if df.symmetric:
+        # Real coefficients: exact conjugate pairs (the formulas' complex
+        # arithmetic leaves them a few ulps apart).
+        z = _symmetrise_pairs(z.T).T
+    return z
 
 
 def _roots_fast(fp, q):
@@ -1008,7 +1152,8 @@ def _roots_fast(fp, q):
     near-double roots) are recomputed by the accurate path :func:`_roots`;
     so are ``q = 0`` and ``|q| > 1e15``.
     """
-    A, Aabs = _bivariate(fp)
+    key = _cache_key(fp)
+    A, Aabs = _bivariate_cached(*key)
     k = A.shape[1] - 1
     qa = np.abs(q)
     out = np.empty((q.size, k), dtype=complex)
@@ -1016,7 +1161,10 @@ def _roots_fast(fp, q):
     if np.any(direct):
         out[direct] = _roots(fp, qa[direct])
     pos = np.flatnonzero(~direct)
-    if pos.size:
+    if pos.size and k == 4 and pos.size <= _DIRECT_MAX:
+        out[pos] = _roots_direct(fp, _deflation_cached(*key), A, Aabs,
+                                 qa[pos]).T
+    elif pos.size:
         order = pos[np.argsort(qa[pos], kind="stable")]
         z, perm = _continuation(fp, A, Aabs, qa[order])
         out[order[perm]] = z.T
@@ -1085,17 +1233,24 @@ def decaying_modes(fp, q, *, polish=True):
     q : array_like
         Nonzero real wavenumbers (1-D or scalar).
     polish : bool, default True
-        ``True``: every root to full relative accuracy (module Notes,
-        "Accurate path").  ``False``: the lean path, plain batched eig of
-        ``M(q)`` where its Bauer-Fike bound guarantees an absolute error
-        below ``1e3 * 16 eps ||M(q)||_F`` (measured: at most
-        ``45 eps ||M||_F`` for ``p`` in ``[1 + 1e-9, 1e4]``, all
-        orientations) and resolves the sign of every real part; the
-        other rows (near-double roots, the isotropic cluster) take the
-        accurate path, so the count of decaying modes stays exact.  Up to
-        2.5 times faster (on low-q rows); enough wherever an absolute error ``~ eps ||M||``
-        in ``kappa`` is (:func:`dfcn.response` at ``rtol >= 1e-8``: the
-        field carries a relative error ``~ z |d kappa|``).
+        ``True``: the accurate path (module Notes): batched eig of ``M(q)``,
+        every root not resolved to full relative accuracy polished by
+        structured Aberth iteration, eigenvectors from eig (polished rows:
+        from the block form).  ``False``: a lean path, enough wherever an
+        absolute error ``~ eps ||M||`` in ``kappa`` is
+        (:func:`dfcn.response` at ``rtol >= 1e-8``: the field carries a
+        relative error ``~ z |d kappa|``).  For the horizontal star (a
+        quartic), and for 512 or more wavenumbers, the roots come from the
+        characteristic polynomial exactly as :func:`spectrum` finds them (to
+        full relative accuracy; rows it does not trust take the accurate
+        path), the eigenvectors from the block form far below the fast
+        scale of ``J`` and otherwise from one step of inverse iteration on
+        the pencil ``J - i q S - kappa C`` (accurate to ``~ eps ||J|| /
+        gap``, as from a plain eigensolver).  Short batches of sextics use
+        plain batched eig of ``M(q)`` where its Bauer-Fike bound
+        guarantees an absolute error below ``1e3 * 16 eps ||M(q)||_F`` and
+        resolves the sign of every real part, the accurate path elsewhere.
+        Either way the count of decaying modes is exact.
 
     Returns
     -------
@@ -1118,7 +1273,36 @@ def decaying_modes(fp, q, *, polish=True):
         raise ValueError("q must be nonzero: at q = 0 two modes are neutral "
                          "(kappa = 0, force balance), so no mode set decays")
     m = len(fp.star.top)
-    w, vec = _roots(fp, q, need_vectors=True, polish=bool(polish))
+    k = int(np.count_nonzero(fp.star.vz))
+    if polish or not (k == 4 or q.size >= _LEAN_POLY_MIN):
+        # (Short batches of sextics: batched eig is cheaper than the
+        # polynomial's continuation.)
+        w, vec = _roots(fp, q, need_vectors=True, polish=bool(polish))
+        kappa, order = _decaying(w, q, m)
+        vectors = np.take_along_axis(vec, order[:, None, :], axis=2)
+        return DecayingModes(q=q, kappa=kappa, vectors=vectors)
+    w = _roots_fast(fp, q)
+    kappa, _ = _decaying(w, q, m)
+    # Distance of each decaying root to the nearest other root: rows with
+    # near-double roots (the isotropic cluster) take the accurate path.
+    dist = np.abs(w[:, :, None] - kappa[:, None, :])
+    gap = np.partition(dist, 1, axis=1)[:, 1, :]
+    close = (gap < _VEC_GAP * (1.0 + np.abs(q))[:, None]).any(axis=1)
+    vectors = np.empty(kappa.shape[:1] + (6, m), dtype=complex)
+    if close.any():
+        wc, vc = _roots(fp, q[close], need_vectors=True, polish=True)
+        kappa[close], order = _decaying(wc, q[close], m)
+        vectors[close] = np.take_along_axis(vc, order[:, None, :], axis=2)
+    far = ~close
+    if far.any():
+        vectors[far] = _null_vectors(fp, q[far], kappa[far])
+    return DecayingModes(q=q, kappa=kappa, vectors=vectors)
+
+
+def _decaying(w, q, m):
+    """The ``m`` roots with negative real part of each row, sorted by
+    (Re, Im), and their column indices; ``ValueError`` if a row has not
+    exactly ``m``."""
     neg = w.real < 0
     count = neg.sum(axis=1)
     if np.any(count != m):
@@ -1127,12 +1311,71 @@ def decaying_modes(fp, q, *, polish=True):
             f"expected {m} decaying modes (one per top-entering direction) "
             f"but found {int(count[i])} at q = {q[i]!r}: the semi-infinite "
             "problem is not well posed there")
-    # Keep the decaying roots, sorted by (Re, Im).
     key_re = np.where(neg, w.real, np.inf)
     order = np.lexsort((w.imag, key_re), axis=-1)[:, :m]
-    kappa = np.take_along_axis(w, order, axis=1)
-    vectors = np.take_along_axis(vec, order[:, None, :], axis=2)
-    return DecayingModes(q=q, kappa=kappa, vectors=vectors)
+    return np.take_along_axis(w, order, axis=1), order
+
+
+_VEC_CLUSTER = 1e-3
+_VEC_GAP = 1e-4
+_LEAN_POLY_MIN = 512     # from this many q, sextics too use the polynomial
+_SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
+
+#: Right-hand side of the inverse iteration: generic (no symmetry of the
+#: star can make it orthogonal to a left eigenvector).
+_PROBE = (1.0 + np.arange(6) / 7.0) * np.exp(2.399963j * np.arange(6))
+
+
+def _null_vectors(fp, q, kappa):
+    """Unit eigenvectors (nq, 6, m) of Eq. linearh for accurate roots.
+
+    Far below the fast scale (``|q| <= 1e-3 q_cluster``, where the slow
+    pair is nearly degenerate) from the block form
+    (:func:`_structured_vectors`, accurate for the slow cluster); the
+    others by one step of inverse iteration on the full pencil, ``(J - i q S -
+    kappa C) v = b`` (a batched LU solve: with ``kappa`` accurate to
+    rounding the solution is the null vector to ``~ eps ||J|| / gap``, the
+    accuracy of a plain eigensolver).  An exactly singular LU (a pivot
+    of exactly zero, not seen in practice) falls back to batched eig.
+    """
+    df = _deflation(fp)
+    star = fp.star
+    qa = np.abs(q)
+    # kappa(-q) = conj(kappa(q)): solve at |q|, conjugate back.
+    neg = q < 0
+    kap = np.where(neg[:, None], np.conj(kappa), kappa)
+    vec = np.empty((q.size, 6, kappa.shape[1]), dtype=complex)
+    low = qa <= _VEC_CLUSTER * df.q_cluster
+    if low.any():
+        vec[low] = _structured_vectors(df, qa[low], kap[low])
+    high = np.flatnonzero(~low)
+    if high.size:
+        J = boltzmann_jacobian(fp.P)
+        # A shift off kappa by a relative 6e-14 in a generic direction: the
+        # vector moves by ~6e-14 |kappa| / gap (the accuracy of a plain
+        # eigensolver), and no symmetry can make a pivot exactly zero.
+        sigma = kap[high] * _SHIFT
+        diag = ((-1j * qa[high, None, None]) * star.vx
+                - sigma[:, :, None] * star.vz)
+        A = np.empty(diag.shape + (6,), dtype=complex)
+        A[...] = J
+        d = np.arange(6)
+        A[..., d, d] += diag
+        try:
+            x = np.linalg.solve(
+                A, np.broadcast_to(_PROBE, diag.shape)[..., None])
+        except np.linalg.LinAlgError:
+            return _eig_vectors(fp, q, kappa)
+        vec[high] = np.moveaxis(x[..., 0], -1, -2)
+    vec = _normalise(vec)
+    return np.where(neg[:, None, None], np.conj(vec), vec)
+
+
+def _eig_vectors(fp, q, kappa):
+    """Eigenvectors for ``kappa`` from batched eig (the fallback)."""
+    w, vec = _roots(fp, q, need_vectors=True, polish=True)
+    pick = np.argmin(np.abs(w[:, :, None] - kappa[:, None, :]), axis=1)
+    return np.take_along_axis(vec, pick[:, None, :], axis=2)
 
 
 def low_q(star, p=None, *, anisotropy=None, tilt=None):

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 import dfcn
+import importlib
+spectrum_module = importlib.import_module("dfcn.spectrum")
 from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.linear import fourier_operator
 from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
@@ -698,3 +700,71 @@ def test_lean_modes_match_mpmath(star, p):
         for kap in dm.kappa[i]:
             d = min(abs(mp.mpc(kap) - r) for r in ref)
             assert float(d) <= bound[i], (qs[i], kap)
+
+
+# --------------------------------------------------------------------------
+# Short batches of quartics (Ferrari seeds) and the lean vectors
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("p", [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3,
+                               0.5])
+def test_direct_quartic_path_agrees_with_accurate_path(p):
+    """Up to _DIRECT_MAX wavenumbers the horizontal star's quartic is seeded
+    by Ferrari's formulas (no continuation): the same roots as the accurate
+    path, also at q = 1e-8 and near the isotropic point."""
+    fp = fixed_point("horizontal", p)
+    tol = 1e-11 if p < 1.01 else 1e-12
+    for q in (Q_LIN[::3], Q_LOG[::3], np.array([1e-8, 0.3, 5.0])):
+        assert q.size <= spectrum_module._DIRECT_MAX
+        fast = spectrum("horizontal", p, q)
+        assert np.max(_rel_rows(_accurate(fp, q), fast)) < tol, (p, q.size)
+        if fp.star.symmetric:
+            # exact conjugate pairs
+            assert np.array_equal(_sort_rows(np.conj(fast)), fast)
+
+
+def test_quartic_seeds_random_polynomials():
+    """Ferrari's formulas and Newton recover the roots of random monic
+    quartics (complex coefficients, and real ones with conjugate pairs)."""
+    rng = np.random.default_rng(11)
+    roots = rng.normal(size=(4, 300)) + 1j * rng.normal(size=(4, 300))
+    roots[:, :100] = np.stack([roots[0, :100], roots[0, :100].conj(),
+                               roots[2, :100].real + 0j,
+                               roots[3, :100].real + 0j])
+    e = np.stack([np.poly(r)[::-1][:4] for r in roots.T], axis=1)
+    z = spectrum_module._quartic(e)
+    z, d2, ok, r = spectrum_module._newton(e, z, blind=2, extra=6)
+    habs = np.abs(e)
+    habs = np.concatenate([habs, np.ones((1, habs.shape[1]))])
+    _, _, noise = spectrum_module._trusted(e, habs, z, d2, r)
+    ok |= noise
+    assert ok.mean() > 0.99
+    for j in np.flatnonzero(ok):
+        dist = np.abs(z[:, j, None] - roots[None, :, j])
+        # every root found, none twice
+        assert np.array_equal(np.sort(dist.argmin(axis=0)), np.arange(4))
+        assert dist.min(axis=0).max() < 1e-12 * np.abs(roots[:, j]).max()
+
+
+@pytest.mark.parametrize("star, p", [("horizontal", 3.0), ("horizontal", 1.001),
+                                     ("vertical", 2.0), (-0.3, 2.0),
+                                     ("vertical", 1e3)])
+def test_lean_vectors_polynomial_path(star, p):
+    """decaying_modes(polish=False) from the polynomial roots (horizontal
+    star always, sextics from 512 wavenumbers) and inverse iteration: the
+    accurate path's modes, eigenvector residuals at rounding level."""
+    fp = fixed_point(star, p)
+    q = np.sort(np.r_[-np.logspace(-6, 2, 300), np.logspace(-7, 3, 300)])
+    lean = decaying_modes(fp, q, polish=False)
+    acc = decaying_modes(fp, q)
+    bound = 1e3 * 16 * np.finfo(float).eps * _norm_M(fp, q)
+    assert np.all(np.abs(lean.kappa - acc.kappa).max(axis=1) <= bound)
+    overlap = np.abs(np.einsum("qnm,qnm->qm", acc.vectors.conj(),
+                               lean.vectors))
+    assert np.all(np.abs(overlap - 1) < 1e-10)
+    scale = np.abs(fp.P).max() * 8 + np.abs(q)
+    for j in range(lean.kappa.shape[1]):
+        v = lean.vectors[:, :, j]
+        assert np.allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-14)
+        res = _residual(fp, q, lean.kappa[:, j], v)
+        assert np.all(res < 1e-12 * (scale + np.abs(lean.kappa[:, j])))
