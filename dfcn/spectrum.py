@@ -83,9 +83,9 @@ every root is below 3e-13; the others (collisions of two real roots,
 near-double roots, close pairs of large roots, where the polynomial is
 worse conditioned than ``M``) go to the accurate path (all of them in one
 call at the end; a failed point is not used as a seed), as do ``q = 0``
-and ``|q| > 1e15``; if more than half of the anchors fail, all rows do.  Of 1e4 wavenumbers
-(``q`` in ``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6% fall back for
-``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the horizontal star at
+and ``|q| > 1e15``; if more than half of the anchors fail, all rows do.
+Of 1e4 wavenumbers (``q`` in ``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than
+0.6% fall back for ``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the horizontal star at
 ``p >~ 100`` (nearly degenerate pairs of fast roots, relative separation
 ``~ 1/P``) and the vertical one at ``p >~ 10`` mostly, or entirely, fall
 back, and then cost what the accurate path costs.
