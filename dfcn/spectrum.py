@@ -52,43 +52,41 @@ The slow pair is seeded with the low-q series ``i c_j q + mu_j q^2`` where
 that is accurate.  All of it is batched over ``q`` (no Python loop over
 wavenumbers).
 
-Fast path (``spectrum``).  With ``s = i q``, ``f = sum_ab A_ab s^a kappa^b``
-is a real polynomial of total degree 6 whose coefficients depend only on
-the fixed point.  They are computed once (cached) from the block form:
-``det(L) det(R) f = det B(s, kappa)`` with ``B = L (J - s S - kappa C) R``
-linear in ``(s, kappa)``, expanded over its 720 permutation terms, so that
-every coefficient is a plain sum of products of the blocks: the force
-balance zeros (no terms of degree 0 and 1) are exact and the
-``O((p - 1)^2)`` quadratic part keeps full relative accuracy (its pencil
-gives ``c`` of Eq. hab / Eq. vab to 1e-12 at ``p = 1 + 1e-6``); the sums
-of the moduli of the terms are kept as a rounding scale.  For mirror
-symmetric points the odd powers of ``s`` vanish, the monic ``kappa``
-coefficients are real, conjugate pairs stay exact through Newton, and in
-every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
-pair at full relative accuracy as ``q -> 0``.  The sorted ``|q|`` are
-solved in levels: anchors (every 256th point) by the companion matrices
-and Newton; each finer level (stride / 16) from its nearer coarser point by
-``kappa + kappa' dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps,
-vectorised Horner on ``(k, n)`` blocks of 16384 roots (so that the
-temporaries stay in cache; complex divisions as ``p conj(d) / |d|^2``).
-Short batches of quartics (the horizontal star, up to 1500 wavenumbers)
-skip the levels: Ferrari's formulas seed Newton directly, the slow pair
-from the low-q series where that is more accurate.  A row is trusted only
-if Newton converged (correction at rounding level, or the quadratic
-estimate ``r_n^(3/2) / r_(n-1)`` of the remaining error below eps, or a
-residual within 8 times the rounding bound of its evaluation), the
-product of its roots is ``(-1)^k e_0`` (no root found twice) and the
-rounding bound ``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of
-every root is below 3e-13; the others (collisions of two real roots,
-near-double roots, close pairs of large roots, where the polynomial is
-worse conditioned than ``M``) go to the accurate path (all of them in one
-call at the end; a failed point is not used as a seed), as do ``q = 0``
-and ``|q| > 1e15``; if more than half of the anchors fail, all rows do.
-Of 1e4 wavenumbers (``q`` in ``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than
-0.6% fall back for ``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the horizontal star at
-``p >~ 100`` (nearly degenerate pairs of fast roots, relative separation
-``~ 1/P``) and the vertical one at ``p >~ 10`` mostly, or entirely, fall
-back, and then cost what the accurate path costs.
+Fast path (``spectrum``). With ``s = i q``, ``f = sum_ab A_ab s^a kappa^b`` is
+a real polynomial of total degree 6 whose coefficients depend only on the fixed
+point. They are computed once (cached) from the block form: ``det(L) det(R) f =
+det B(s, kappa)`` with ``B = L (J - s S - kappa C) R`` linear in ``(s,
+kappa)``, expanded over its 720 permutation terms, so that every coefficient is
+a plain sum of products of the blocks: the force balance zeros (no terms of
+degree 0 and 1) are exact and the ``O((p - 1)^2)`` quadratic part keeps full
+relative accuracy (its pencil gives ``c`` of Eq. hab / Eq. vab to 1e-12 at ``p
+= 1 + 1e-6``); the sums of the moduli of the terms are kept as a rounding
+scale. For mirror symmetric points the odd powers of ``s`` vanish, the monic
+``kappa`` coefficients are real, conjugate pairs stay exact through Newton, and
+in every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
+pair at full relative accuracy as ``q -> 0``. The sorted ``|q|`` are solved in
+levels: anchors (every 256th point) by the companion matrices and Newton; each
+finer level (stride / 16) from its nearer coarser point by ``kappa + kappa'
+dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps, vectorised Horner on
+``(k, n)`` blocks of 16384 roots (so that the temporaries stay in cache;
+complex divisions as ``p conj(d) / |d|^2``). Short batches of quartics (the
+horizontal star, up to 1500 wavenumbers) skip the levels: Ferrari's formulas
+seed Newton directly, the slow pair from the low-q series where that is more
+accurate. A row is trusted only if Newton converged (correction at rounding
+level, or the quadratic estimate ``r_n^(3/2) / r_(n-1)`` of the remaining error
+below eps, or a residual within 8 times the rounding bound of its evaluation),
+the product of its roots is ``(-1)^k e_0`` (no root found twice) and the
+rounding bound ``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of every
+root is below 3e-13; the others (collisions of two real roots, near-double
+roots, close pairs of large roots, where the polynomial is worse conditioned
+than ``M``) go to the accurate path (all of them in one call at the end; a
+failed point is not used as a seed), as do ``q = 0`` and ``|q| > 1e15``; if
+more than half of the anchors fail, all rows do. Of 1e4 wavenumbers (``q`` in
+``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6% fall back for ``p <= 30``
+(horizontal) and ``p <= 3`` (vertical); the horizontal star at ``p >~ 100``
+(nearly degenerate pairs of fast roots, relative separation ``~ 1/P``) and the
+vertical one at ``p >~ 10`` mostly, or entirely, fall back, and then cost what
+the accurate path costs.
 
 Accuracy (tests, against 40-digit mpmath): relative error of every root
 below 1e-11 for ``p`` in ``[1 + 1e-6, 1e3]``, ``q`` in ``[1e-8, 1e3]``, all
