@@ -1048,7 +1048,15 @@ def _continuation(fp, A, Aabs, qs):
                 accept[r] = ok & trusted
     redo = np.flatnonzero(~accept)
     if redo.size:
-        z[:, redo] = _roots(fp, ql[redo]).T
+        # Companion matrices first (near a collision of two roots the
+        # continuation's seeds may converge too slowly); what still fails
+        # takes the accurate path.
+        e, habs = _monic(A, Aabs, ql[redo])
+        zr, _, trusted = _anchors(e, habs)
+        z[:, redo] = zr
+        redo = redo[~trusted]
+        if redo.size:
+            z[:, redo] = _roots(fp, ql[redo]).T
     return z, perm
 
 
