@@ -679,11 +679,14 @@ def _structured_vectors(df, q, kappa):
 
 
 def _normalise(vec):
-    n = np.linalg.norm(vec, axis=1, keepdims=True)
-    vec = vec / n
-    big = np.argmax(np.abs(vec), axis=1)[:, None, :]
+    """Columns of unit 2-norm with the largest component real > 0."""
+    a2 = vec.real * vec.real + vec.imag * vec.imag
+    big = np.argmax(a2, axis=1)[:, None, :]
     ph = np.take_along_axis(vec, big, axis=1)
-    return vec * (np.abs(ph) / ph)
+    # conj(ph) / (|ph| ||v||): one complex factor per column
+    scale = np.sqrt(np.take_along_axis(a2, big, axis=1)
+                    * a2.sum(axis=1, keepdims=True))
+    return vec * (np.conj(ph) / scale)
 
 
 # --------------------------------------------------------------------------
@@ -1131,8 +1134,10 @@ def _roots_direct(fp, df, A, Aabs, q):
         z = _quartic(e)
     # The slow pair ~ i c q is below the formulas' rounding for small q:
     # seed it with the low-q series where that is accurate.
-    z = _seed_slow(df, q, z.T,
-                   np.zeros((q.size, 4), dtype=bool))[0].T.copy()
+    if df.lam0 is not None and (q.min() * np.abs(df.mu).max()
+                                < 1e-3 * np.abs(df.lam0).min()):
+        z = _seed_slow(df, q, z.T,
+                       np.zeros((q.size, 4), dtype=bool))[0].T.copy()
     z, d2, ok, r = _newton(e, z, blind=2, extra=4)
     _, trusted, noise = _trusted(e, habs, z, d2, r)
     redo = np.flatnonzero(~((ok | noise) & trusted))
