@@ -45,19 +45,24 @@ values (one IEEE subtraction; ``math.fsum``; Dekker's exact product), so
 from the deep-slab asymptotes (``eta`` from ``s = M``; ``theta`` from
 ``k2 d theta + atan(theta/(1 - M)) + atan(theta/(1 - m)) = pi``), which
 for deep slabs are the roots to a few digits or to rounding: a secant step
-brackets the root and brentq needs 2-8 evaluations.  For tiny data,
+brackets the root and Brent's method needs 2-8 evaluations.  For tiny data,
 ``(a + b)/(1 - 2 d/sqrt 3) < 1e-150``, ``G`` is the linear theory's (the
 fusion terms are ``~G^2``).
 
 The profile is evaluated from the Riccati initial-value solution anchored at
 the boundary from which the flow contracts,
-``P(t) = [2 gamma c + r (s - c) eps] / [2 gamma + (s - c) eps]``,
-``eps = expm1(2 k gamma t)`` (rescaled by ``exp(-2 k gamma t)`` when
-``t > 0``), ``r = 1/s``: ``P1`` from the top and ``P3`` from the bottom
-(tanh), ``P3`` from the bottom and ``P1 = G - P3`` (coth); in the tan branch
-``P1 = sin(theta1) / cos(theta1 - beta)`` with ``theta1 = theta1(0) + k g z``,
-``sin beta = G/2``, ``cos beta = g``, on the side of ``z = C`` where
-``P1 <= P3`` and the mirror formula for ``P3`` on the other side.  All terms
+``P(t) = [c + r R] / [1 + R]``, ``r = 1/s``,
+``R = (s - c) expm1(2 k gamma t) / (2 gamma)`` formed as
+``exp(ln(s - c) + 2 k gamma t - ln(2 gamma)) (1 - exp(-2 k gamma t))`` with
+the exponent clipped to ``[-700, 700]`` (so ``s - c`` may underflow; the
+clipping changes ``P`` by a relative ``< 1e-100``): ``P1`` from the top
+and ``P3`` from the bottom (tanh; the smaller of the two is kept, the
+larger is ``G`` minus it), ``P3`` from the bottom and ``P1 = G - P3``
+(coth); in the tan branch
+``P1 = sin(theta1) / cos(theta1 - beta) = T / (g + T G/2)``,
+``T = tan(theta1)``, ``theta1 = theta1(0) + k g z``, ``sin beta = G/2``,
+``cos beta = g``, up to ``theta1 = beta`` (``P1 = G/2``, ``z = C``) and the
+mirror formula for ``P3`` beyond.  All terms
 are positive, so densities from ``1e-8`` to ``1e8`` come out to a relative
 accuracy of about ``1e-14`` (tests: ``<= 1e-12`` against 30+ digit mpmath),
 except where the float ``z`` or ``d`` itself is ill-conditioned (a
@@ -73,7 +78,18 @@ to four times the a posteriori defect of the exact Mobius flow map of
 Eq. hp13 between neighbouring depths (P1 forwards, P3 backwards), which is a
 lower bound of the true error independent of how ``P`` was evaluated; it is
 0 for correct profiles, and reported 0.45 for the old ``d - (d - z)``
-evaluation whose true error was 0.82.
+evaluation whose true error was 0.82.  It costs as much as the profile, so
+it is computed on first access (as are the stresses); ``physical`` needs it
+only when some density is negative (non-negative densities are physical
+whatever the estimate), and then computes it at once.
+
+Speed: a closed-form profile at 201 depths costs ~25 small-array NumPy
+operations (~1 us each: ~20 us even as one bare sequence of NumPy calls),
+the root finding in plain floats (a statement-for-statement port of
+:func:`scipy.optimize.brentq`'s loop: the same roots, without its ~1 us per
+evaluation of call overhead; 2-11 evaluations of ~1 us), and the input
+checks: 50-65 us in all (was 95-110 us with the eager estimate and
+stresses).
 
 Limits of positive data: ``a = b = 0`` has the zero solution for
 ``d <= sqrt(3)/2`` and, beyond it, the limit of ``a, b -> 0+``, a
@@ -135,12 +151,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from numbers import Integral
 from typing import Any, Callable, Mapping, NamedTuple, Optional
 
 import numpy as np
 from scipy.integrate import solve_bvp
-from scipy.optimize import brentq
 
 from ._checks import real_array, real_scalar
 from .star import (Star, Stress, as_star, boltzmann,
@@ -162,6 +178,40 @@ _BRENT_ANGLE = dict(xtol=1e-300, rtol=4 * _EPS, maxiter=500)
 # Result
 # ---------------------------------------------------------------------------
 
+class _Deferred:
+    """A field value computed on first access, ``fn(*args)``."""
+
+    __slots__ = ("fn", "args")
+
+    def __init__(self, fn, *args):
+        self.fn, self.args = fn, args
+
+
+class _LazyField:
+    """Data descriptor of a dataclass field that may hold a :class:`_Deferred`.
+
+    The value lives in the instance ``__dict__`` under the field's own name
+    (a data descriptor takes precedence over it); a deferred one is computed
+    and stored on first access, so ``dataclasses.replace``, ``==`` and
+    ``repr`` see the computed value.  Accessed on the class it raises
+    ``AttributeError``: the field has no default.
+    """
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            raise AttributeError(self.name)
+        value = obj.__dict__[self.name]
+        if type(value) is _Deferred:
+            value = obj.__dict__[self.name] = value.fn(*value.args)
+        return value
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.name] = value
+
+
 @dataclass(frozen=True)
 class SlabProfile:
     """Depth profile of a horizontally uniform slab.
@@ -176,10 +226,11 @@ class SlabProfile:
     z : ndarray, shape (nz,)
         Evaluation depths.
     P : ndarray, shape (6, nz)
-        Chain densities.
+        Chain densities (read-only: the stresses and the closed form's
+        ``error_estimate`` are computed from it on first access).
     sigma_zz, sigma_xx, sigma_xz : ndarray, shape (nz,)
         Stress (Eq. stresstensor); ``sigma_zz`` and ``sigma_xz`` are constant
-        in ``z`` (force balance).
+        in ``z`` (force balance).  Computed (all three) on first access.
     G, C : float or None
         Constants of Eq. solns (``P1 + P3`` and the centre of the tanh / coth /
         tan form; ``C`` is ``None`` for the fixed point and the zero solution);
@@ -195,7 +246,9 @@ class SlabProfile:
     tol : float
         Requested tolerance.
     error_estimate : float
-        Estimated largest relative error of ``P``.
+        Estimated largest relative error of ``P``.  For the closed form it
+        is computed on first access (the a posteriori check costs as much as
+        the profile itself); the value is the same.
     converged : bool
     physical : bool
         All densities non-negative (to within ``error_estimate``, at most
@@ -210,9 +263,9 @@ class SlabProfile:
     bottom: dict
     z: np.ndarray
     P: np.ndarray
-    sigma_zz: np.ndarray
-    sigma_xx: np.ndarray
-    sigma_xz: np.ndarray
+    sigma_zz: np.ndarray = _LazyField()
+    sigma_xx: np.ndarray = _LazyField()
+    sigma_xz: np.ndarray = _LazyField()
     G: Optional[float]
     C: Optional[float]
     kind: Optional[str]
@@ -220,13 +273,22 @@ class SlabProfile:
     method: str
     fusion: bool
     tol: float
-    error_estimate: float
+    error_estimate: float = _LazyField()
     converged: bool
     physical: bool
     message: str
     _evaluate: Callable = field(repr=False, compare=False, default=None)
     _estimate: Optional[Callable] = field(repr=False, compare=False,
                                           default=None)
+
+    @classmethod
+    def _from_fields(cls, fields):
+        """The instance ``cls(**fields)`` (every field given) without the
+        generated ``__init__``'s 22 frozen ``object.__setattr__`` calls,
+        which took a tenth of a closed-form profile's time."""
+        self = object.__new__(cls)
+        self.__dict__.update(fields)
+        return self
 
     def __call__(self, z):
         """Densities ``P`` (shape ``(6, nz)``) at new depths, no re-solve."""
@@ -236,12 +298,11 @@ class SlabProfile:
         """The same solution evaluated at the depths ``z`` (no re-solve)."""
         z = _check_z(z, self.depth)
         P = self._evaluate(z)
-        sig = _stress(self.star, P)
+        P.flags.writeable = False       # the deferred fields read it later
         err = self.error_estimate if self._estimate is None else \
-            self._estimate(z, P)
-        return replace(self, z=z, P=P, sigma_zz=sig.sigma_zz,
-                       sigma_xx=sig.sigma_xx, sigma_xz=sig.sigma_xz,
-                       error_estimate=err)
+            _Deferred(self._estimate, z, P)
+        return replace(self, z=z, P=P, error_estimate=err,
+                       **_stress_fields(self.star, P))
 
 
 # ---------------------------------------------------------------------------
@@ -285,9 +346,32 @@ def _stress(star, P):
     return Stress(out[0], out[1], out[2])
 
 
+class _StressOf:
+    """``_stress(star, P)``, computed once, for the deferred stress fields."""
+
+    __slots__ = ("star", "P", "value")
+
+    def __init__(self, star, P):
+        self.star, self.P, self.value = star, P, None
+
+    def __call__(self, i):
+        if self.value is None:
+            self.value = _stress(self.star, self.P)
+        return self.value[i]
+
+
+def _stress_fields(star, P):
+    """``sigma_zz``, ``sigma_xx``, ``sigma_xz`` of ``P``, deferred."""
+    of = _StressOf(star, P)
+    return {"sigma_zz": _Deferred(of, 0), "sigma_xx": _Deferred(of, 1),
+            "sigma_xz": _Deferred(of, 2)}
+
+
 def _face(star, name, value, face):
     """Entering densities of one face as ``{direction: float}``."""
     entering = star.entering(face)
+    if type(value) is float and 0.0 <= value <= _MAX_DENSITY:
+        return dict.fromkeys(entering, value)       # fast path (NaN fails)
     allowed = "finite, >= 0 and <= 1e100"
     if isinstance(value, Mapping):
         out = {}
@@ -416,24 +500,30 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
 def _finish(base, zz, grid, evaluate, *, message, estimate=None, **fields):
     z = grid if zz is None else zz
     P = evaluate(z)
+    P.flags.writeable = False           # the deferred fields read it later
     # NaN propagates through min and max, so one pair checks finiteness.
     lo, hi = float(P.min()), float(P.max())
     if not (math.isfinite(lo) and math.isfinite(hi)):  # pragma: no cover
         raise RuntimeError("slab produced non-finite densities; please report")
-    if estimate is not None:        # error_estimate of these very P(z)
-        fields["error_estimate"] = estimate(z, P)
     # Non-negative to within the solution's own accuracy: a density that
-    # should be exactly 0 (an entering one, say) may come out -1e-20.
-    err = fields["error_estimate"]
-    slack = (min(err, 1e-6) if math.isfinite(err) else 0.0) + 64 * _EPS
-    physical = lo >= -slack * max(hi, -lo)
-    if not physical and not message:
-        message = "negative densities: unphysical solution"
-    sig = _stress(base["star"], P)
-    return SlabProfile(z=z, P=P, sigma_zz=sig.sigma_zz, sigma_xx=sig.sigma_xx,
-                       sigma_xz=sig.sigma_xz, physical=physical,
-                       message=message, _evaluate=evaluate,
-                       _estimate=estimate, **base, **fields)
+    # should be exactly 0 (an entering one, say) may come out -1e-20.  The
+    # error estimate of these very P(z) (closed form) is computed on first
+    # access, here only if some density is negative.
+    physical = lo >= 0.0
+    if estimate is not None:
+        fields["error_estimate"] = estimate(z, P) if not physical else \
+            _Deferred(estimate, z, P)
+    if not physical:
+        err = fields["error_estimate"]
+        slack = (min(err, 1e-6) if math.isfinite(err) else 0.0) + 64 * _EPS
+        physical = lo >= -slack * max(hi, -lo)
+        if not physical and not message:
+            message = "negative densities: unphysical solution"
+    fields.update(base)
+    fields.update(_stress_fields(base["star"], P), z=z, P=P,
+                  physical=physical, message=message, _evaluate=evaluate,
+                  _estimate=estimate)
+    return SlabProfile._from_fields(fields)
 
 
 # ---------------------------------------------------------------------------
@@ -450,9 +540,12 @@ class _Linear:
 
     def evaluate(self, z):
         c = 2.0 * self.G / _SQRT3
-        P1 = self.a + c * z
-        P3 = self.b + c * (self.d - z)
-        return _assemble(P1, P3, P1 + P3)
+        P13 = np.empty((2,) + np.shape(z))
+        np.multiply(c, z, out=P13[0])
+        P13[0] += self.a
+        np.multiply(c, self.d - z, out=P13[1])
+        P13[1] += self.b
+        return _assemble(P13, P13[0] + P13[1])
 
 
 def _linear_closed(a, b, d):
@@ -471,11 +564,14 @@ def _linear_closed(a, b, d):
     return _Linear(a, b, d, G, msg)
 
 
-def _assemble(P1, P3, P2):
-    P = np.empty((6,) + np.shape(P1))
-    P[0] = P[1] = P1
-    P[2] = P[5] = P2
-    P[3] = P[4] = P3
+def _assemble(P13, P2):
+    """The six densities from the rows ``(P1, P3)`` and ``P2``:
+    ``P0 = P1``, ``P4 = P3``, ``P5 = P2``."""
+    n = P13.shape[1]
+    P = np.empty((6, n))
+    V = P.reshape(2, 3, n)          # (P0, P1, P2), (P3, P4, P5): views
+    V[:, :2] = P13[:, None]
+    V[:, 2] = P2
     return P
 
 
@@ -542,7 +638,11 @@ def _k(G):
 # --- G >= 2: the real roots s, 1/s -----------------------------------------
 
 class _Real(NamedTuple):
-    """Accurate pieces at a trial ``s`` (G >= 2)."""
+    """Accurate pieces at a trial ``s`` (G >= 2).
+
+    The ``*_pieces`` functions return them as a plain tuple in this order
+    (the root finders' inner loop); the solution's are a ``_Real``.
+    """
 
     s: float
     sm1: float          # s - 1
@@ -558,13 +658,23 @@ class _Real(NamedTuple):
 
     @property
     def twogam(self):
-        return self.sm1 * (self.s + 1.0) / self.s
+        return _twogam(self.s, self.sm1)
 
     @property
     def log_ratio(self):
         """``ln[(M - 1/s)(m - 1/s) / ((M - s)(m - s))]``."""
-        return (math.log(self.Ms1) + math.log(abs(self.ms1))
-                - 2.0 * math.log(self.s) - self.log_sM - self.log_s_m)
+        return _log_ratio(self.s, self.Ms1, self.ms1, self.log_sM,
+                          self.log_s_m)
+
+
+def _twogam(s, sm1):
+    """``2 gamma = s - 1/s``."""
+    return sm1 * (s + 1.0) / s
+
+
+def _log_ratio(s, Ms1, ms1, log_sM, log_s_m):
+    return (math.log(Ms1) + math.log(abs(ms1))
+            - 2.0 * math.log(s) - log_sM - log_s_m)
 
 
 def _tanh_pieces(D, eta):
@@ -579,8 +689,8 @@ def _tanh_pieces(D, eta):
         log_s_m = max(x, eta) + math.log1p(math.exp(-abs(x - eta)))
     else:
         log_s_m = eta
-    return _Real(s=s, sm1=sm1, Ms1=D.M * sm1 + D.Mm1, ms1=D.Bm1 + D.m * delta,
-                 log_sM=eta, s_m=D.Mmm + delta, log_s_m=log_s_m)
+    return (s, sm1, D.M * sm1 + D.Mm1, D.Bm1 + D.m * delta, eta,
+            D.Mmm + delta, log_s_m)
 
 
 def _coth_eta_pieces(D, eta):
@@ -589,8 +699,8 @@ def _coth_eta_pieces(D, eta):
     s = D.M - e
     sm1 = D.Mm1 - e
     s_m = D.Mmm - e
-    return _Real(s=s, sm1=sm1, Ms1=D.M * sm1 + D.Mm1, ms1=D.Bm1 - D.m * e,
-                 log_sM=eta, s_m=s_m, log_s_m=math.log(s_m))
+    return (s, sm1, D.M * sm1 + D.Mm1, D.Bm1 - D.m * e, eta, s_m,
+            math.log(s_m))
 
 
 def _coth_sigma_pieces(D, psi):
@@ -599,14 +709,15 @@ def _coth_sigma_pieces(D, psi):
     s = 1.0 + sig
     Ms = D.Mm1 - sig
     s_m = sig + D.one_m
-    return _Real(s=s, sm1=sig, Ms1=D.M * sig + D.Mm1,
-                 ms1=-(D.one_m - D.m * sig), log_sM=math.log(Ms), s_m=s_m,
-                 log_s_m=math.log(s_m))
+    return (s, sig, D.M * sig + D.Mm1, -(D.one_m - D.m * sig), math.log(Ms),
+            s_m, math.log(s_m))
 
 
 def _F_log(D, p):
-    """``ln ratio - 2 k gamma d`` (decreasing in s)."""
-    return p.log_ratio - _k(p.G) * p.twogam * D.d
+    """``ln ratio - 2 k gamma d`` (decreasing in s); ``p`` as ``_Real``."""
+    s, sm1, Ms1, ms1, log_sM, _, log_s_m = p
+    return (_log_ratio(s, Ms1, ms1, log_sM, log_s_m)
+            - _k(s + 1.0 / s) * _twogam(s, sm1) * D.d)
 
 
 def _F_atanh(D, p):
@@ -615,18 +726,68 @@ def _F_atanh(D, p):
     ``ln ratio = log1p(2 gamma Y / (X - gamma Y))`` with ``Y = G - a - b``
     and ``X - gamma Y = (s - m)(M - s)``.
     """
-    s = p.s
-    twogam = p.twogam
-    Y = p.sm1 * p.sm1 / s + D.tmab             # (G - 2) + (2 - a - b)
-    Pm = p.s_m * math.exp(p.log_sM)            # (s - m)(M - s)
+    s, sm1, _, _, log_sM, s_m, _ = p
+    twogam = _twogam(s, sm1)
+    Y = sm1 * sm1 / s + D.tmab                 # (G - 2) + (2 - a - b)
+    Pm = s_m * math.exp(log_sM)                # (s - m)(M - s)
     x = twogam * Y / Pm
     if twogam == 0.0:
-        return Y / Pm - _k(p.G) * D.d
-    return math.log1p(x) / twogam - _k(p.G) * D.d
+        return Y / Pm - _k(s + 1.0 / s) * D.d
+    return math.log1p(x) / twogam - _k(s + 1.0 / s) * D.d
+
+
+def _brent(f, xa, xb, *, xtol, rtol, maxiter):
+    """Root of ``f`` in ``[xa, xb]`` (``f(xa) f(xb) <= 0``) by Brent's method.
+
+    The iterates and the termination test (``|step| < (xtol + rtol |x|)/2``)
+    of :func:`scipy.optimize.brentq` (its C loop, statement for statement),
+    in plain floats: without its per-evaluation wrapper and call overhead,
+    which cost more than the few evaluations of these ``F``.
+    """
+    xpre, xcur = xa, xb
+    fpre, fcur = f(xpre), f(xcur)
+    if fpre * fcur > 0.0:   # pragma: no cover - brackets are checked
+        raise ValueError("f(a) and f(b) must have different signs")
+    if fpre == 0.0:
+        return xpre
+    if fcur == 0.0:
+        return xcur
+    xblk = fblk = spre = scur = 0.0
+    for _ in range(maxiter):
+        if fpre * fcur < 0.0:
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2.0
+        sbis = (xblk - xcur) / 2.0
+        if fcur == 0.0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:                                # interpolate
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:                                           # extrapolate
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (
+                    dblk * dpre * (fblk - fpre))
+            if 2.0 * abs(stry) < min(abs(spre), 3.0 * abs(sbis) - delta):
+                spre, scur = scur, stry                     # short step
+            else:
+                spre = scur = sbis                          # bisect
+        else:
+            spre = scur = sbis                              # bisect
+        xpre, fpre = xcur, fcur
+        xcur += scur if abs(scur) > delta else (delta if sbis > 0.0
+                                                else -delta)
+        fcur = f(xcur)
+    raise RuntimeError(  # pragma: no cover
+        f"root finding did not converge in {maxiter} steps; please report")
 
 
 class _Memo:
-    """``F`` remembering its values, so that brentq does not re-evaluate the
+    """``F`` remembering its values, so that Brent does not re-evaluate the
     ends of a bracket already found."""
 
     __slots__ = ("f", "seen")
@@ -642,10 +803,10 @@ class _Memo:
 
 
 def _secant_bracket(F, x0, x1, lo, hi, opts, tries=3):
-    """brentq from two guesses ``x0, x1`` (in ``[lo, hi]``), or ``None``.
+    """Brent's root from two guesses ``x0, x1`` (in ``[lo, hi]``), or ``None``.
 
     Secant steps, overshooting by a quarter step, until ``F`` changes sign
-    between the last two points; then brentq on that short bracket (a few
+    between the last two points; then Brent on that short bracket (a few
     evaluations).  ``None`` (fall back to a wide bracket) if no sign change
     appears within ``tries`` steps or a step leaves ``[lo, hi]``.
     """
@@ -656,7 +817,7 @@ def _secant_bracket(F, x0, x1, lo, hi, opts, tries=3):
         if (f0 < 0.0) != (f1 < 0.0):
             if f0 == 0.0:
                 return x0
-            return brentq(F, min(x0, x1), max(x0, x1), **opts)
+            return _brent(F, min(x0, x1), max(x0, x1), **opts)
         if f1 == f0:
             return None
         x2 = x1 - 1.25 * f1 * (x1 - x0) / (f1 - f0)
@@ -669,7 +830,7 @@ def _secant_bracket(F, x0, x1, lo, hi, opts, tries=3):
 def _solve_tanh(D):
     F = _Memo(lambda eta: _F_log(D, _tanh_pieces(D, eta)))
     # At s -> M: F ~ c0 - eta (or - 2 eta when a = b) - 2 k gamma d.
-    p0 = _tanh_pieces(D, -800.0)
+    p0 = _Real(*_tanh_pieces(D, -800.0))
     c = 2.0 if D.Mmm == 0.0 else 1.0
     g0 = p0.log_ratio + c * (-800.0)          # the eta-independent part
     est = (g0 - _k(p0.G) * p0.twogam * D.d) / c
@@ -685,7 +846,7 @@ def _solve_tanh(D):
         except OverflowError:  # pragma: no cover - guarded by x < 700
             eta = None
         if eta is not None:
-            return _tanh_pieces(D, eta)
+            return _Real(*_tanh_pieces(D, eta))
     lo = min(est - 10.0, math.log(D.M) - 1.0)
     while F(lo) <= 0.0:
         lo = 2.0 * lo - 10.0
@@ -697,39 +858,41 @@ def _solve_tanh(D):
         except OverflowError:  # pragma: no cover - cannot happen for d > 0
             raise RuntimeError("tanh bracket failed; please report") from None
         hi += 5.0
-    eta = brentq(F, lo, hi, **_BRENT)
-    return _tanh_pieces(D, eta)
+    eta = _brent(F, lo, hi, **_BRENT)
+    return _Real(*_tanh_pieces(D, eta))
 
 
 def _solve_coth(D):
     """Root in ``s`` in ``(1, M)``; ``F < 0`` at ``s -> 1`` (d > tau2)."""
     half = 0.5 * D.Mm1
-    p_mid = _coth_eta_pieces(D, math.log(half))
+    p_mid = _Real(*_coth_eta_pieces(D, math.log(half)))
     if _F_log(D, p_mid) <= 0.0:
         # Root in s in (s_mid, M): eta-rep, eta in (-inf, ln half].
-        F = lambda eta: _F_log(D, _coth_eta_pieces(D, eta))  # noqa: E731
+        F = _Memo(lambda eta: _F_log(D, _coth_eta_pieces(D, eta)))
         hi = math.log(half)
-        g0 = _coth_eta_pieces(D, -800.0)
+        g0 = _Real(*_coth_eta_pieces(D, -800.0))
         est = g0.log_ratio - 800.0 - _k(g0.G) * g0.twogam * D.d
         lo = min(est - 10.0, hi - 1.0)
         while F(lo) <= 0.0:
             lo = 2.0 * lo - 10.0
         if F(hi) == 0.0:
             return p_mid, "coth"
-        eta = brentq(F, lo, hi, **_BRENT)
-        return _coth_eta_pieces(D, eta), "coth"
-    F = lambda psi: _F_atanh(D, _coth_sigma_pieces(D, psi))  # noqa: E731
+        eta = _brent(F, lo, hi, **_BRENT)
+        return _Real(*_coth_eta_pieces(D, eta)), "coth"
+    F = _Memo(lambda psi: _F_atanh(D, _coth_sigma_pieces(D, psi)))
     hi = math.log(half)
     lo = -140.0                                   # s - 1 = 1.6e-61
     if F(lo) >= 0.0:
         return None, "rational"
-    psi = brentq(F, lo, hi, **_BRENT)
-    return _coth_sigma_pieces(D, psi), "coth"
+    psi = _brent(F, lo, hi, **_BRENT)
+    return _Real(*_coth_sigma_pieces(D, psi)), "coth"
 
 
 # --- G < 2: complex roots --------------------------------------------------
 
 class _Complex(NamedTuple):
+    """Pieces at a trial ``G < 2`` (a plain tuple in the root finder)."""
+
     G: float
     g: float            # sqrt(1 - G^2/4)
     h: float            # 1 - G/2
@@ -741,21 +904,22 @@ class _Complex(NamedTuple):
 def _tan_theta(D, th):
     """``G = 2 cos theta``: accurate near G = 2."""
     h = 2.0 * math.sin(0.5 * th) ** 2
-    return _Complex(G=2.0 * math.cos(th), g=math.sin(th), h=h,
-                    u0=D.Mm1 + h, u1=D.one_m - h, Y=D.tmab - 2.0 * h)
+    return (2.0 * math.cos(th), math.sin(th), h, D.Mm1 + h, D.one_m - h,
+            D.tmab - 2.0 * h)
 
 
 def _tan_phi(D, ph):
     """``G = 2 sin phi``: accurate for small G."""
     G = 2.0 * math.sin(ph)
-    return _Complex(G=G, g=math.cos(ph), h=1.0 - 0.5 * G, u0=D.M - 0.5 * G,
-                    u1=0.5 * G - D.m, Y=G - D.M - D.m)
+    return (G, math.cos(ph), 1.0 - 0.5 * G, D.M - 0.5 * G, 0.5 * G - D.m,
+            G - D.M - D.m)
 
 
 def _F_tan(D, p):
     """``atan2(g Y, X)/g - k d`` with ``X = u0 u1 + g^2`` (increasing in G)."""
-    X = p.u0 * p.u1 + p.g * p.g
-    return math.atan2(p.g * p.Y, X) / p.g - _k(p.G) * D.d
+    G, g, _, u0, u1, Y = p
+    X = u0 * u1 + g * g
+    return math.atan2(g * Y, X) / g - _k(G) * D.d
 
 
 def _solve_tan(D):
@@ -767,7 +931,7 @@ def _solve_tan(D):
     rounding of ``Y/X``), that end is the root to working precision.
     """
     quarter = 0.25 * math.pi
-    F_ph = lambda ph: _F_tan(D, _tan_phi(D, ph))     # noqa: E731
+    F_ph = _Memo(lambda ph: _F_tan(D, _tan_phi(D, ph)))
     F_th = _Memo(lambda th: _F_tan(D, _tan_theta(D, th)))
     ph_lo = math.asin(min(1.0, 0.5 * (D.M + D.m)))   # G = a + b
     if ph_lo < quarter and F_ph(quarter) >= 0.0:
@@ -780,12 +944,12 @@ def _solve_tan(D):
         if D.M > 0.0 and den > 0.0 and (D.M + D.m) / den < 1e-150:
             # Tiny data: the fusion terms are ~G^2, and the linear theory's
             # G = (a + b)/(1 - 2 d/sqrt 3) is exact to a relative ~1e-150
-            # (also for subnormal data, where brentq cannot converge).
-            return _tan_phi(D, 0.5 * ((D.M + D.m) / den))
+            # (also for subnormal data, where Brent cannot converge).
+            return _Complex(*_tan_phi(D, 0.5 * ((D.M + D.m) / den)))
         if F_ph(lo) >= 0.0:
-            return None if D.M == 0.0 else _tan_phi(D, lo)
+            return None if D.M == 0.0 else _Complex(*_tan_phi(D, lo))
         opts = dict(_BRENT_ANGLE, xtol=min(1e-300, max(lo * _EPS, 5e-324)))
-        return _tan_phi(D, brentq(F_ph, lo, quarter, **opts))
+        return _Complex(*_tan_phi(D, _brent(F_ph, lo, quarter, **opts)))
     # theta-rep, G = 2 cos(theta) >= sqrt 2; G = a + b at
     # 1 - G/2 = 2 sin^2(theta/2) = (2 - a - b)/2, exactly rounded.
     th_hi = quarter if ph_lo < quarter else 2.0 * math.asin(
@@ -805,12 +969,13 @@ def _solve_tan(D):
             th = _secant_bracket(F_th, t, t * (1.0 + t * t), th_lo, th_hi,
                                  _BRENT_ANGLE)
             if th is not None:
-                return _tan_theta(D, th)
+                return _Complex(*_tan_theta(D, th))
     if F_th(th_lo) <= 0.0:
         return "rational"
     if F_th(th_hi) >= 0.0:
-        return _tan_theta(D, th_hi)
-    return _tan_theta(D, brentq(F_th, th_lo, th_hi, **_BRENT_ANGLE))
+        return _Complex(*_tan_theta(D, th_hi))
+    return _Complex(*_tan_theta(D, _brent(F_th, th_lo, th_hi,
+                                          **_BRENT_ANGLE)))
 
 
 # --- the assembled closed form ----------------------------------------------
@@ -947,89 +1112,162 @@ class _Closed:
         return np.unique(np.clip(z, 0.0, d))
 
     def evaluate(self, z):
-        D = self.D
+        """Densities ``P`` (shape ``(6, nz)``) at the depths ``z``."""
         z = np.asarray(z, dtype=float)
         if self.branch == "zero":
-            P1 = np.zeros_like(z)
-            return _assemble(P1, P1, P1)
+            return np.zeros((6,) + z.shape)
         if self.branch == "fixed":
-            P1 = np.full_like(z, D.a)
-            P3 = np.full_like(z, D.b)
+            P13 = np.empty((2,) + z.shape)
+            P13[...] = self._frame.data
         else:
-            # Work in the frame where P1(0) = M >= P3(d) = m, with the
-            # distances t from the M face and u from the m face each
-            # formed once from z: d - (d - z) != z would cost a density
-            # ~ z near its face the relative error ulp(d)/z.
-            t, u = z, D.d - z
-            if D.swapped:
-                t, u = u, t
-            P1, P3 = getattr(self, "_eval_" + self.branch)(t, u)
-            if D.swapped:
-                P1, P3 = P3, P1
-            # The entering densities exactly at their faces (P1, P3 are
-            # fresh arrays of the branch evaluators).
-            P1[z == 0.0] = D.a
-            P3[z == D.d] = D.b
+            # Rows (P1, P3).  The anchored forms work in the frame where
+            # P1(0) = M >= P3(d) = m, from the distances to the faces each
+            # formed once from z, as (z - face) times a signed scale:
+            # d - (d - z) != z would cost a density ~ z near its face the
+            # relative error ulp(d)/z.
+            P13 = getattr(self, "_eval_" + self.branch)(z)
+            # The entering densities exactly at their faces.
+            f = self._frame
+            np.copyto(P13, f.data, where=(z == f.faces))
         G = self.G
-        return _assemble(P1, P3, (G + P1 * P3) / (1.0 + G))
+        P2 = P13[0] * P13[1]
+        P2 += G
+        P2 /= 1.0 + G
+        return _assemble(P13, P2)
+
+    @cached_property
+    def _frame(self):
+        """Columns (rows: the M face, then the m face) for :meth:`evaluate`.
+
+        ``face``: its depth; ``scale``: the phase per unit ``z - face``
+        (``-2 k gamma``, ``k g``, ``k2`` times the sign of the distance,
+        ``+1`` at ``z = 0``, ``-1`` at ``z = d``); ``start``: the phase at the
+        face (``ln(s - c)`` of the Riccati form, the angle ``theta`` of the
+        tan form); ``anchor``: the density entering there; ``faces``,
+        ``data``: ``(0, d)`` and ``(a, b)`` of the original frame.
+        """
+        D, p = self.D, self.params
+        face, sign = ((D.d, 0.0), (-1.0, 1.0)) if D.swapped else \
+            ((0.0, D.d), (1.0, -1.0))
+        start = (0.0, 0.0)
+        if self.branch in ("tanh", "coth"):
+            rate = -_k(self.G) * p.twogam
+            start = (p.log_sM, p.log_s_m)
+        elif self.branch == "tan":
+            rate = _k(p.G) * p.g
+            start = (math.atan2(D.M * p.g, D.M * p.h - D.Mm1),
+                     math.atan2(D.m * p.g, D.one_m + D.m * p.h))
+        else:
+            rate = _K2
+        cols = np.array([face[0], face[1], rate * sign[0], rate * sign[1],
+                         start[0], start[1], D.M, D.m, 0.0, D.d, D.a, D.b])
+        return _Frame(*cols.reshape(6, 2, 1))
 
     # Real roots: anchored Riccati solutions ------------------------------
-    def _riccati(self, c, log_sc, x):
-        """``P' = k (P - s)(P - 1/s)`` from ``P(0) = c`` after ``x = 2 k g t``.
-
-        ``s - c = exp(log_sc) > 0``, ``x >= 0``: the contracting direction;
-        all terms positive.  ``c``, ``log_sc`` may be columns, one per row
-        of ``x``.  ``exp(-x)`` and ``s - c`` are scaled together
-        so neither underflow nor overflow can occur.
+    def _riccati(self, z, rows):
+        """``P' = k (P - s)(P - 1/s)`` from the anchors ``P = c`` at the
+        faces (the rows ``rows`` of :attr:`_frame`), in their contracting
+        directions: ``x = 2 k gamma |z - face| >= 0``,
+        ``P = (c + R/s)/(1 + R)``, ``R = (s - c) expm1(x)/(2 gamma)`` -- all
+        terms positive.  ``R = exp(y) (1 - exp(-x))``,
+        ``y = [ln(s - c) + x] - ln(2 gamma)`` (the bracket is one exact
+        subtraction where it cancels, at the transition of a deep slab), is
+        capped at ``y = 700`` (``P`` is then ``1/s`` to a relative
+        ``< c s e^-700 < 1e-100``), so ``s - c`` may underflow without loss;
+        and raised to ``y = -700``, which only happens for ``c ~ s`` (``y``
+        is ``>= ln[(s - c)/(2 gamma)] > 0`` unless ``s - c < 2 gamma``),
+        where ``R/s`` is nothing next to ``c``.
         """
+        f = self._frame
+        nx = np.subtract(z, f.face[rows])
+        nx *= f.scale[rows]                      # -x
         p = self.params
-        nx = -x
-        L = np.maximum(nx, log_sc)
-        w = np.exp(nx - L)                     # exp(-x) / exp(L)
-        v = np.exp(log_sc - L) * np.expm1(nx)  # -(s - c)(1 - exp(-x))/exp(L)
-        return ((p.twogam * c) * w - v / p.s) / (p.twogam * w - v)
+        R = np.subtract(f.start[rows], nx)
+        R -= math.log(p.twogam)
+        # (Raised to -700 also because exp of an underflowing argument is
+        # 10-50x slower.)
+        np.maximum(R, -700.0, out=R)
+        np.minimum(R, 700.0, out=R)
+        np.exp(R, out=R)
+        R *= np.expm1(nx, out=nx)                # -R
+        P = R / p.s
+        np.subtract(f.anchor[rows], P, out=P)
+        np.subtract(1.0, R, out=R)
+        P /= R
+        return P
 
-    def _eval_tanh(self, t, u):
-        D, p = self.D, self.params
-        xs = _k(self.G) * p.twogam
-        # P1 from the top and P3 from the bottom in one pass (rows).
-        P1, P3 = self._riccati(np.array([[D.M], [D.m]]),
-                               np.array([[p.log_sM], [p.log_s_m]]),
-                               xs * np.concatenate((t, u)).reshape(2, -1))
-        # The larger of the two from G - smaller: sigma_zz exactly constant,
-        # the smaller one (down to 1/s) keeps its relative accuracy.
-        big1 = P1 >= P3
-        return np.where(big1, self.G - P3, P1), np.where(big1, P3, self.G - P1)
+    def _eval_tanh(self, z):
+        # P1 from the top and P3 from the bottom in one pass (rows), each
+        # exact at its face.  The larger of the two from G - smaller:
+        # sigma_zz exactly constant, the smaller one (down to 1/s) keeps its
+        # relative accuracy.  (The form 1/s + 2 gamma/(1 + e^phi) centred
+        # at C, phi = 2 k gamma (z - C), is 4 array operations cheaper but
+        # loses ~eps phi near the far face of a deep slab: 2e-14 at
+        # a = 2, b = 0.7, d = 1e4.)
+        P = self._riccati(z, slice(None))
+        big = P[0] >= P[1]
+        out = np.empty_like(P)
+        np.minimum(P[0], P[1], out=out[0])
+        np.subtract(self.G, out[0], out=out[1])
+        out = np.where(big, out[::-1], out)
+        return out[::-1] if self.D.swapped else out
 
-    def _eval_coth(self, t, u):
-        D, p = self.D, self.params
-        xs = _k(self.G) * p.twogam
-        P3 = self._riccati(D.m, p.log_s_m, xs * u)
-        return self.G - P3, P3
+    def _eval_coth(self, z):
+        # P3 (the smaller, contracting from the bottom) and P1 = G - P3.
+        out = np.empty((2,) + z.shape)
+        out[1] = self._riccati(z, 1)
+        np.subtract(self.G, out[1], out=out[0])
+        return out[::-1] if self.D.swapped else out
 
     # Complex roots: angles ------------------------------------------------
-    def _eval_tan(self, t, u):
-        D, p = self.D, self.params
-        G, g = p.G, p.g
-        kg = _k(G) * g
-        beta = math.atan2(0.5 * G, g)
-        th1_0 = math.atan2(D.M * g, D.M * p.h - D.Mm1)
-        th3_d = math.atan2(D.m * g, D.one_m + D.m * p.h)
-        C = (beta - th1_0) / kg
-        top = t <= C
-        th = np.where(top, th1_0 + kg * t, th3_d + kg * u)
-        sin = np.sin(th)
-        Pn = sin / (g * np.cos(th) + 0.5 * G * sin)
-        Po = G - Pn
-        return np.where(top, Pn, Po), np.where(top, Po, Pn)
+    def _eval_tan(self, z):
+        """``P1 = sin(theta) / cos(theta - beta) = T/(g + T G/2)``,
+        ``T = tan(theta)``, ``theta = theta1(0) + k g t`` from the M face
+        up to ``theta = beta`` (``P1 = G/2``, ``sin beta = G/2``), and the
+        mirror formula for the other density beyond it.  (``T`` loses
+        relative accuracy near ``theta = pi/2``, where ``P1`` does not
+        depend on it: its error enters ``P1`` times ``g/(g + T G/2)``.)"""
+        f = self._frame
+        p = self.params
+        th = np.subtract(z, f.face)
+        th *= f.scale
+        th += f.start
+        top = th[0] <= math.atan2(0.5 * p.G, p.g)
+        T = np.tan(np.where(top, th[0], th[1]))
+        out = np.empty_like(th)
+        den = T * (0.5 * p.G)
+        den += p.g
+        np.divide(T, den, out=out[0])
+        np.subtract(p.G, out[0], out=out[1])
+        out = np.where(top, out, out[::-1])
+        return out[::-1] if self.D.swapped else out
 
-    def _eval_rational(self, t, u):
-        # G = 2, P' = k2 (P - 1)^2: P3 from the bottom (m < 1 always here).
-        D = self.D
-        x = _K2 * u
-        q = D.one_m
-        P3 = D.m + x * q * q / (1.0 + q * x)
-        return 2.0 - P3, P3
+    def _eval_rational(self, z):
+        # G = 2, P' = k2 (P - 1)^2: P3 from the bottom (m < 1 always here),
+        # P3 = m + x q^2/(1 + q x), x = k2 u, q = 1 - m.
+        f = self._frame
+        q = self.D.one_m
+        x = np.subtract(z, f.face[1])
+        x *= f.scale[1]
+        out = np.empty((2,) + z.shape)
+        np.multiply(x, q, out=out[0])
+        num = out[0] * q
+        out[0] += 1.0
+        np.divide(num, out[0], out=out[1])
+        out[1] += self.D.m
+        np.subtract(2.0, out[1], out=out[0])
+        return out[::-1] if self.D.swapped else out
+
+
+class _Frame(NamedTuple):
+    """Per-face columns of :meth:`_Closed.evaluate` (shape ``(2, 1)``)."""
+
+    face: np.ndarray
+    scale: np.ndarray
+    start: np.ndarray
+    anchor: np.ndarray
+    faces: np.ndarray
+    data: np.ndarray
 
 
 def _finite_max(x):

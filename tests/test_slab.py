@@ -611,3 +611,133 @@ def test_stress_fields_are_the_stress_of_the_densities(star, top, bottom, d):
         assert np.array_equal(p.sigma_zz, sig.sigma_zz)
         assert np.array_equal(p.sigma_xx, sig.sigma_xx)
         assert np.array_equal(p.sigma_xz, sig.sigma_xz)
+
+
+# --- speed-path invariants (lazy fields, lean construction, Brent port) -----
+
+@pytest.mark.parametrize("a,b,d", [(3.0, 3.0, 1.0), (3.0, 3.0, 10.0),
+                                   (3.0, 3.0, 100.0), (3.0, 3.0, 1000.0),
+                                   (0.5, 0.25, 1.0), (0.5, 0.25, 10.0),
+                                   (0.5, 0.25, 100.0), (0.5, 0.25, 1000.0)])
+def test_benchmark_cases_vs_mpmath(a, b, d):
+    """The benchmark's slabs (201 uniform depths) against the 50-digit
+    closed form: the largest relative error is at the transition of the deep
+    type-I slabs (z = d/2, where the float phase 2 k gamma z ~ 115-1150 is
+    rounded): measured 3.2e-15 there, <= 1e-15 elsewhere."""
+    z = np.linspace(0.0, d, 201)
+    prof = slab("horizontal", a, b, d, z)
+    cl = _closed(prof)
+    guess = (prof.G, cl.params.g) if prof.branch == "tan" else \
+        cl.params.log_sM
+    pick = np.r_[0:201:8, 100, 200]                 # with the centre, d
+    G, _, P1, P3, _ = reference(a, b, d, list(z[pick]), prof.branch, guess)
+    worst = 0.0
+    for j, i in enumerate(pick):
+        P2 = (G + P1[j] * P3[j]) / (1 + G)
+        for n, ref in ((1, P1[j]), (2, P2), (3, P3[j])):
+            worst = max(worst, float(abs(mp.mpf(prof.P[n, i]) - ref) / ref))
+    assert worst <= 4e-15
+    assert worst <= prof.error_estimate
+
+
+def test_deferred_fields_are_the_eager_values():
+    """error_estimate and the stresses are computed on first access; the
+    values, replace, ==, repr and .at() are those of eager fields."""
+    import dataclasses
+    from dfcn.slab import _Deferred
+    for args in [(3.0, 3.0, 10.0), (0.5, 0.25, 10.0), (3.0, 0.1, 4.0),
+                 (1.5, 0.25, 0.25 / (_K2 * 0.5 * 0.75)), (2.0, 0.5, 3.0),
+                 (0.0, 0.0, 0.5)]:
+        prof = slab("horizontal", *args)
+        assert type(prof.__dict__["error_estimate"]) is _Deferred
+        assert type(prof.__dict__["sigma_xx"]) is _Deferred
+        cl = _closed(prof)
+        assert prof.error_estimate == cl.estimate(prof.z, prof.P)
+        assert type(prof.__dict__["error_estimate"]) is float
+        sig = dfcn.stress(prof.star, prof.P)
+        assert np.array_equal(prof.sigma_xx, sig.sigma_xx)
+        assert np.array_equal(prof.sigma_zz, sig.sigma_zz)
+        # Every field is set, as the generated __init__ would set it.
+        names = [f.name for f in dataclasses.fields(SlabProfile)]
+        assert set(prof.__dict__) == set(names)
+        again = SlabProfile(**{n: getattr(prof, n) for n in names})
+        assert again == prof and repr(again) == repr(prof)
+        assert "error_estimate=" in repr(prof)
+        q = dataclasses.replace(slab("horizontal", *args), message="x")
+        assert q.error_estimate == prof.error_estimate and q.message == "x"
+        z = np.linspace(0.0, args[2], 7)
+        at = prof.at(z)
+        assert at.error_estimate == cl.estimate(z, at.P)
+        assert np.array_equal(at.sigma_zz, dfcn.stress(at.star, at.P).sigma_zz)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        prof.error_estimate = 0.0
+    # Other methods set them eagerly; the field still reads the same.
+    lin = slab("horizontal", 1.0, 1.0, 2.0, fusion=False)
+    assert lin.error_estimate == 8 * EPS and not lin.physical
+
+
+def test_physical_uses_the_estimate_only_for_negative_densities():
+    """A negative density within the (deferred) error estimate of the
+    largest is rounding; beyond it the profile is unphysical."""
+    from dfcn.slab import _Deferred, _finish
+    star = Star("horizontal")
+    base = dict(star=star, depth=1.0, top={0: 1.0, 1: 1.0},
+                bottom={3: 1.0, 4: 1.0}, fusion=True, tol=1e-10)
+    calls = []
+
+    def estimate(z, P):
+        calls.append(1)
+        return 1e-8
+
+    def make(low):
+        def evaluate(z):
+            P = np.ones((6, z.size))
+            P[3, -1] = low
+            return P
+        return _finish(base, None, np.linspace(0.0, 1.0, 5), evaluate,
+                       message="", estimate=estimate, G=None, C=None,
+                       kind=None, branch=None, method="closed form",
+                       converged=True)
+
+    ok = make(0.0)
+    assert ok.physical and not calls
+    assert type(ok.__dict__["error_estimate"]) is _Deferred
+    assert ok.error_estimate == 1e-8 and len(calls) == 1
+    calls.clear()
+    rounding = make(-1e-9)
+    assert rounding.physical and rounding.message == "" and calls == [1]
+    bad = make(-1e-6)
+    assert not bad.physical and "unphysical" in bad.message
+
+
+def test_brent_is_scipy_brentq():
+    """The plain-float Brent loop returns scipy's brentq roots bit for bit
+    (on the depth equations it is used for, and a few test functions)."""
+    from scipy.optimize import brentq
+    from dfcn.slab import (_BRENT, _BRENT_ANGLE, _Data, _F_log, _F_tan,
+                           _brent, _tan_phi, _tanh_pieces)
+    fs = [(lambda x: x * x - 2.0, 0.0, 2.0, _BRENT),
+          (math.cos, 0.0, 3.0, _BRENT),
+          (lambda x: math.exp(x) - 1e-3 * x - 5.0, -10.0, 10.0, _BRENT),
+          (lambda x: (x - 1.0) ** 3, -3.0, 2.0, _BRENT_ANGLE)]
+    for a, b, d in [(3.0, 3.0, 1.0), (3.0, 0.5, 7.0), (1e6, 2e-6, 0.3)]:
+        D = _Data.of(a, b, d)
+        fs.append((lambda e, D=D: _F_log(D, _tanh_pieces(D, e)), -1e6,
+                   math.log(D.M) + 1.0, _BRENT))
+    for a, b, d in [(0.5, 0.25, 1.0), (0.1, 0.2, 1.0)]:
+        D = _Data.of(a, b, d)
+        fs.append((lambda p, D=D: _F_tan(D, _tan_phi(D, p)),
+                   math.asin(0.5 * (a + b)), 0.25 * math.pi, _BRENT_ANGLE))
+    for f, lo, hi, opts in fs:
+        assert _brent(f, lo, hi, **opts) == brentq(f, lo, hi, **opts)
+
+
+def test_profile_densities_are_read_only():
+    """The deferred fields are computed from P later: P cannot change."""
+    prof = slab("horizontal", 3.0, 3.0, 10.0)
+    with pytest.raises(ValueError):
+        prof.P[1, 0] = 0.0
+    again = prof.at(np.linspace(0.0, 10.0, 5))
+    with pytest.raises(ValueError):
+        again.P[:] = 1.0
+    assert np.allclose(again.sigma_zz, prof.sigma_zz[0])
