@@ -40,17 +40,33 @@ the response at depth ``z`` (peaks at ``x = c_j z`` of variance
 ``2 D_j z``, Eq. responselargez, the load width, a short-range margin) and
 from the ``x`` range asked for.  The steps form the ladder ``h = 2^-k`` so
 that grids nest and the spectral data are cached and shared between depths.
-The cut-off ``q_max`` is taken where the rigorous envelope
-``sum_j |V_nj c_j| exp(Re kappa_j z)`` has a negligible tail.  Both are
-checked a posteriori: the field is also formed with step ``2 h`` (every
-other node, no new eigen-solves), whose images lie at half the distance,
-and ``|p_h - p_2h|`` (an over-estimate of the images of ``p_h``) plus the
-envelope tail is the reported error; if it exceeds the tolerance the step
-is halved.  For uniformly spaced ``x`` the sums are chirp-z (Bluestein)
-transforms, ``O((N + n_x) log)``, with the chirp phases reduced exactly
+The cut-off ``q_max`` is taken where the rigorous envelope of the three
+stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)`` (``w_sn`` the
+weights of Eq. stresstensor; the envelope of the ``P_n`` alone could be 3
+times smaller), has a negligible tail: the
+trapezoid rule (doubled) on the grid nodes, then on a few samples past the
+grid's end (nodes ``end + 2^i`` up to twice the end) and on the dyadic
+``q = 2^e`` up to where the load's transform is ``1e-312`` of its peak.
+Every sample is an exact dyadic number, so the samples and the grids share
+their eigen-solves.  A cold evaluation usually needs ONE eigen call: the
+grid up to an a priori cut-off (a model envelope from the ``q = 0`` data,
+the load's Gaussian and the decay ``exp(-z min(D q^2, r))``, ``r`` the
+large-q rate ``min_n (1 + P_{n+2} + P_{n-2}) / vz_n`` of the slowest
+decaying mode) with its end samples and the dyadic samples, about 15
+wavenumbers beyond the grid.  Where that guess is short (intermediate
+depths, near-isotropic ``p``), the crossing is predicted from a
+Gaussian-in-``q^2`` model of the samples and the grid extended once more.  Both choices are checked a posteriori: the field is also formed
+with step ``2 h`` (every other node, no new eigen-solves), whose images
+lie at half the distance, and ``|p_h - p_2h|`` (an over-estimate of the
+images of ``p_h``) plus the envelope tail is the reported error; if it
+exceeds the tolerance the step is halved.  ``p_2h`` needs no second sum:
+``p_2h(x) = p_h(x) + p_h(x + pi / h)``, so ``p_h - p_2h`` is the same sum
+with coefficients ``-(-1)^j a_j``.  For uniformly spaced ``x`` the sums are
+chirp-z (Bluestein) transforms, ``O((N + n_x) log)``, two real sums per
+complex transform, with the chirp phases reduced exactly
 (``scipy.signal.czt`` loses 1e-12 .. 1e-11 of ``sum |a|`` on grids of
-10^3 .. 10^4 nodes);
-otherwise direct sums.
+10^3 .. 10^4 nodes); otherwise direct sums.  The scale ``max |sigma_zz|``
+is probed on a whole period by one FFT.
 
 Findings on the paper (computed)
 --------------------------------
@@ -101,6 +117,7 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy import fft as sp_fft
+from scipy import special
 
 from ._checks import real_array, real_scalar
 from .fixed import FixedPoint, fixed_point
@@ -377,14 +394,25 @@ class Response:
 
 
 class _Grid:
-    """Spectral data on ``q_n = n h`` (n = 0..N-1), extended on demand."""
+    """Spectral data on ``q_n = n h`` (n = 0..N-1), extended on demand;
+    ``absS = sum_n |w_sn B_nm|`` (the three stresses) is kept for the
+    envelope."""
 
-    __slots__ = ("h", "kappa", "B")
+    __slots__ = ("h", "kappa", "B", "absS")
 
-    def __init__(self, h, kappa0, B0):
+    def __init__(self, h, kappa0, B0, w_abs):
         self.h = h
         self.kappa = kappa0[None]
         self.B = B0[None]
+        self.absS = w_abs @ np.abs(self.B)
+
+
+class _Plan(NamedTuple):
+    """Cut-off of the trapezoid sum at each depth of one ladder step."""
+
+    last: np.ndarray        # index of the last node used
+    tail: np.ndarray        # envelope tail bound beyond it (absolute)
+    lb: np.ndarray          # (h / pi) max_s sum_j sum_nm |w_sn B_nm| e^{Re kappa_m z}
 
 
 class ResponseSolver:
@@ -415,7 +443,12 @@ class ResponseSolver:
     The eigen-data ``kappa_j(q)``, ``V(q) c(q)`` depend on the fixed point,
     the load and ``q`` only; they are kept per step ``h = 2^-k`` of the
     nested ladder and extended in ``q`` as needed, so a new depth (the app's
-    slider) usually costs only exponentials and one transform.
+    slider) usually costs only exponentials and one transform.  The
+    envelope samples beyond the cut-off (the dyadic ``q = 2^e`` and a few
+    geometrically spaced nodes past the end of each grid) are kept too and
+    shared with the grids, all wavenumbers being exact dyadic numbers; the
+    first evaluation on a step usually needs a single eigen call (module
+    Notes, "Quadrature").
     """
 
     def __init__(self, star, p=None, load=None, rtol=1e-6, *, anisotropy=None,
@@ -439,11 +472,29 @@ class ResponseSolver:
                 "the slow branches of this fixed point grow with depth "
                 f"(D = {self.branches.D}); need the dominant chains pointing "
                 "down: p > 1, or tilt with |tilt| small enough")
+        self._w_sig = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
+        self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
-        w = np.stack([star.vz ** 2, star.vx * star.vz])
-        fz, fx = (w @ self._B0.sum(axis=1)).real
+        # Large-q decay rate of the slowest decaying mode: M(q) -> -i q vx/vz
+        # + J C^-1 (J_{n, n+3} = 0 couples no two directions of equal
+        # vx/vz), so kappa_n -> -i q vx_n/vz_n + J_nn/vz_n, J_nn = -(1 +
+        # P_{n+2} + P_{n-2}) (Eq. discretemaster), decaying for vz_n > 0.
+        down = np.flatnonzero(star.vz > 0)
+        P = fp.P
+        self._large_q_rate = float(np.min(
+            (1 + P[(down + 2) % 6] + P[(down - 2) % 6]) / star.vz[down]))
+        fz, fx = (self._w_sig[[0, 2]] @ self._B0.sum(axis=1)).real
         self.force_z, self.force_x = float(fz), float(fx)
-        self._envelope_setup()
+        # Beyond q_top the load's transform is below 1e-312 of its peak.
+        q_hi = 2 * math.sqrt(720.0) / load.width
+        self._e_top = math.ceil(math.log2(q_hi))
+        m = self.top.size
+        self._env_q = np.empty(0)
+        self._env_kappa = np.empty((0, m), complex)
+        self._env_B = np.empty((0, 6, m), complex)
+        self._env_absS = np.empty((0, 3, m))
+        self._env_re = np.empty((0, m))
+        self._sparse_done = set()
         self._grids = {}
 
     # -- spectral data ------------------------------------------------------
@@ -456,80 +507,94 @@ class ResponseSolver:
             raise ValueError(f"{err}: the fixed point has no decaying "
                              "response for this star (check p / tilt)") from None
         V = dm.vectors
-        g = self.load.transform(self.star, dm.q)
-        c = np.linalg.solve(V[:, self.top, :], g[:, :, None])[:, :, 0]
-        return dm.kappa, V * c[:, None, :]
+        w = self.load.width
+        # g_i(q) (GaussianLoad.transform) on the validated amplitudes.
+        g = (w * math.sqrt(math.pi) * np.exp(-(dm.q * w) ** 2 / 4))[:, None, None] \
+            * self.amplitudes[:, None]
+        return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
 
     def _zero_mode(self):
-        """Exact q = 0 data: null space of J plus the fast decaying modes."""
+        """Exact q = 0 data: null space of J plus the fast decaying modes.
+
+        With two entering directions (the horizontal star) the two decaying
+        modes near ``q = 0`` are the slow pair (``D > 0`` is checked), so
+        there is no fast decaying mode and the null space is the whole
+        decaying subspace: no eigen-solve.
+        """
         fp, star = self.fixed_point, self.star
         m = len(star.top)
-        op = fourier_operator(fp, [0.0])
-        w, v = np.linalg.eig(op.M[0])
-        scale = max(1.0, np.max(np.abs(w)))
-        fast = np.flatnonzero(w.real < -1e-7 * scale)
-        if fast.size != m - 2:
-            raise ValueError("the fixed point has no decaying response for "
-                             f"this star (found {fast.size} fast decaying "
-                             f"modes at q = 0, expected {m - 2})")
         null = np.stack([fp.P * star.vz, fp.P * star.vx], axis=1)
-        V = np.concatenate([null, op.lift[0] @ v[:, fast]], axis=1)
-        kappa = np.concatenate([[0.0, 0.0], w[fast]]).astype(complex)
-        c = np.linalg.solve(V[self.top], self.load.transform(star, [0.0])[0])
-        return kappa, V * c[None, :]
+        if m == 2:
+            V = null.astype(complex)
+            kappa = np.zeros(2, complex)
+        else:
+            op = fourier_operator(fp, [0.0])
+            w, v = np.linalg.eig(op.M[0])
+            scale = max(1.0, np.max(np.abs(w)))
+            fast = np.flatnonzero(w.real < -1e-7 * scale)
+            if fast.size != m - 2:
+                raise ValueError(
+                    "the fixed point has no decaying response for this star "
+                    f"(found {fast.size} fast decaying modes at q = 0, "
+                    f"expected {m - 2})")
+            V = np.concatenate([null, op.lift[0] @ v[:, fast]], axis=1)
+            kappa = np.concatenate([[0.0, 0.0], w[fast]]).astype(complex)
+        g0 = self.amplitudes * (self.load.width * math.sqrt(math.pi))
+        return kappa, V * _solve(V[self.top][None], g0[None, :, None])
 
-    def _envelope_setup(self):
-        """Coarse log grid for the rigorous envelope of |Q_n(q, z)|."""
-        w = self.load.width
-        q_hi = 2 * math.sqrt(720.0) / w        # g(q_hi) < 1e-312 g(0)
-        self._qc = np.logspace(-4, math.log10(q_hi), 200)
-        kappa, B = self._modes(self._qc)
-        self._env_re = kappa.real                      # (nc, m)
-        self._env_abs = np.abs(B)                      # (nc, 6, m)
+    def _fetch(self, q, keep):
+        """kappa, B at the dyadic wavenumbers ``q``: reused from the grids
+        and the envelope store (exact matches) or computed in ONE eigen
+        call; the new points flagged in ``keep`` join the store."""
+        m = self.top.size
+        kappa = np.empty((q.size, m), complex)
+        B = np.empty((q.size, 6, m), complex)
+        found = np.zeros(q.size, bool)
+        if self._env_q.size:
+            i = np.minimum(np.searchsorted(self._env_q, q), self._env_q.size - 1)
+            ok = self._env_q[i] == q
+            kappa[ok], B[ok] = self._env_kappa[i[ok]], self._env_B[i[ok]]
+            found |= ok
+        for kk, g in self._grids.items():
+            j = q * 2.0 ** kk                       # exact (power of two)
+            ji = np.minimum(j, g.kappa.shape[0]).astype(np.int64)
+            ok = ~found & (ji == j) & (ji < g.kappa.shape[0])
+            kappa[ok], B[ok] = g.kappa[ji[ok]], g.B[ji[ok]]
+            found |= ok
+        new = ~found
+        if new.any():
+            kappa[new], B[new] = self._modes(q[new])
+            store = new & keep
+            if store.any():
+                eq = np.concatenate([self._env_q, q[store]])
+                order = np.argsort(eq, kind="stable")
+                self._env_q = eq[order]
+                self._env_kappa = np.concatenate(
+                    [self._env_kappa, kappa[store]])[order]
+                self._env_B = np.concatenate([self._env_B, B[store]])[order]
+                self._env_absS = self._w_abs @ np.abs(self._env_B)
+                self._env_re = self._env_kappa.real.copy()
+        return kappa, B
 
-    def _tail(self, z):
-        """(1/pi) int_q^inf max_n sum_j |B_nj| e^{Re kappa_j z} dq, (nz, nc).
-
-        Trapezoid on the coarse log grid, doubled for safety.
-        """
-        e = np.exp(self._env_re[None] * z[:, None, None])     # (nz, nc, m)
-        env = np.einsum("cnm,zcm->zcn", self._env_abs, e).max(axis=2)
-        dq = np.diff(self._qc)
-        seg = 0.5 * (env[:, 1:] + env[:, :-1]) * dq
-        tail = np.zeros_like(env)
-        tail[:, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1]
-        return 2.0 * tail / np.pi
-
-    def _grid(self, k, n):
-        """Spectral data on q = j 2^-k, j < n (computed or reused)."""
+    def _grid(self, k, n=1, extra=None):
+        """The grid ``q = j 2^-k`` extended to ``n`` nodes; the envelope
+        points ``extra`` are fetched in the same eigen call."""
         g = self._grids.get(k)
         if g is None:
-            g = self._grids[k] = _Grid(2.0 ** -k, self._kappa0, self._B0)
+            g = self._grids[k] = _Grid(2.0 ** -k, self._kappa0, self._B0,
+                                       self._w_abs)
         have = g.kappa.shape[0]
-        if n > have:
-            # Other cached steps of the ladder share nodes with this one.
-            new = np.arange(have, n)
-            kappa = np.empty((new.size, g.kappa.shape[1]), complex)
-            B = np.empty((new.size,) + g.B.shape[1:], complex)
-            todo = np.ones(new.size, bool)
-            for kk, gg in self._grids.items():
-                if kk == k:
-                    continue
-                if kk > k:
-                    j = new * 2 ** (kk - k)
-                    ok = todo & (j < gg.kappa.shape[0])
-                else:
-                    r = 2 ** (k - kk)
-                    j = new // r
-                    ok = todo & (new % r == 0) & (j < gg.kappa.shape[0])
-                kappa[ok] = gg.kappa[j[ok]]
-                B[ok] = gg.B[j[ok]]
-                todo &= ~ok
-            if todo.any():
-                kappa[todo], B[todo] = self._modes(new[todo] * g.h)
-            g.kappa = np.concatenate([g.kappa, kappa])
-            g.B = np.concatenate([g.B, B])
-        return g.kappa[:n], g.B[:n]
+        extra = np.empty(0) if extra is None else extra
+        if n > have or extra.size:
+            qn = np.arange(have, max(n, have)) * g.h
+            keep = np.arange(qn.size + extra.size) >= qn.size
+            kappa, B = self._fetch(np.concatenate([qn, extra]), keep)
+            if qn.size:
+                g.kappa = np.concatenate([g.kappa, kappa[:qn.size]])
+                g.B = np.concatenate([g.B, B[:qn.size]])
+                g.absS = np.concatenate([g.absS,
+                                         self._w_abs @ np.abs(B[:qn.size])])
+        return g
 
     # -- quadrature plan ----------------------------------------------------
 
@@ -549,26 +614,112 @@ class ResponseSolver:
                 1e-3 * np.abs(self.amplitudes).sum() * self.load.width)
         return f / (hi - lo + self.load.width)
 
-    def _plan(self, z, xlo, xhi, tol_abs):
-        """Ladder index k and node count n for each depth."""
-        lo, hi = self._support(z, self.rtol)
+    def _ladder(self, xlo, xhi, lo, hi):
+        """Ladder index k of the step ``h = 2^-k`` for each depth."""
         width = np.maximum(hi - xlo, xhi - lo)
         # Twice the alias-free window: the step-2h estimate must be clean too.
-        k = np.ceil(np.log2(2 * width / (2 * np.pi))).astype(int)
-        tail = self._tail(z)
-        ok = tail <= 0.25 * tol_abs[:, None]
-        first = np.where(ok.any(axis=1), ok.argmax(axis=1), self._qc.size - 1)
-        qmax = self._qc[first]
-        nodes = qmax * 2.0 ** k
-        if np.any(nodes > _MAX_NODES):
-            i = int(np.argmax(nodes))
-            raise ValueError(
-                f"x range [{xlo:g}, {xhi:g}] is too wide for depth z = "
-                f"{z[i]:g}: an alias-free grid would need {nodes[i]:.3g} "
-                f"wavenumbers (limit {_MAX_NODES:.0e}); ask for a narrower x "
-                "range (the response there is supported in about "
-                f"[{lo[i]:.4g}, {hi[i]:.4g}])")
-        return k, qmax
+        return np.ceil(np.log2(2 * width / (2 * np.pi))).astype(int)
+
+    def _envelope(self, absS, re, z):
+        """``sum_nm |w_sn B_nm| e^{Re kappa_m z}``, shape (nz, nq, 3): the
+        envelopes of the three stresses (Eq. stresstensor weights)."""
+        return np.einsum("qsm,zqm->zqs", absS,
+                         np.exp(re[None] * z[:, None, None]))
+
+    def _a_priori_cut(self, z, thr):
+        """Predicted cut-off (nz,) where the tail ``(2/pi) int_q^inf E`` of
+        a model envelope drops to ``thr``: the stresses' envelope at
+        ``q = 0`` times the load's Gaussian and ``exp(-z min(D q^2, r))``,
+        ``D`` the smaller diffusion constant (Eq. kab) and ``r`` the large-q
+        decay rate of the slowest decaying mode (see ``_large_q_rate``).
+        Only a first guess for the grid (the plan checks it)."""
+        w = self.load.width
+        D = float(self.branches.D.min())
+        r = self._large_q_rate
+        qc = math.sqrt(r / D)
+        A = float((self._w_abs @ np.abs(self._B0)).sum(axis=1).max())
+        Q = np.geomspace(1e-3 * min(qc, 1.0 / w), 2.0 ** self._e_top, 512)
+        beta = np.sqrt(w * w / 4 + D * z)[:, None]                   # (nz, 1)
+        slow = (np.sqrt(np.pi) / (2 * beta)) * np.maximum(
+            special.erfc(beta * np.minimum(Q, qc)) - special.erfc(beta * qc), 0.0)
+        sat = (np.sqrt(np.pi) / w) * np.exp(-r * z)[:, None] * special.erfc(
+            np.maximum(Q, qc) * (w / 2))
+        T = (2 * A / np.pi) * (slow + sat)
+        ok = T <= thr[:, None]
+        return np.where(ok.any(axis=1), Q[np.argmax(ok, axis=1)], Q[-1])
+
+    def _plan(self, k, z, thr, fail):
+        """Cut-off node of the grid ``h = 2^-k`` at depths ``z``: the first
+        node beyond which the envelope tail is ``<= thr`` (absolute).
+
+        The tail ``(2/pi) int_q^inf max_s sum_nm |w_sn B_nm| e^{Re kappa_m z}
+        dq`` (the rigorous envelope of the stresses ``sum_n w_sn Q_n``,
+        Eq. stresstensor, doubled for safety) is the
+        trapezoid rule on the grid nodes, then on envelope samples beyond
+        the grid's end: nodes ``end + 2^i`` up to twice the end and the
+        dyadic ``q = 2^e`` up to where the load's transform is ``1e-312`` of
+        its peak.  Where the grid is too short, the crossing is predicted
+        from a Gaussian-in-``q^2`` model of the samples, the grid extended
+        to it and checked again.  ``fail(i, nodes)`` raises for the node
+        budget.
+        """
+        h = 2.0 ** -k
+        if k not in self._sparse_done:
+            # First use of this step: the dyadic samples and the grid to the
+            # a priori cut-off (plus its end samples) in one eigen call.
+            sparse = 2.0 ** np.arange(-k, self._e_top + 1)
+            n0 = np.ceil(1.05 * self._a_priori_cut(z, 0.25 * thr).max() / h) + 1
+            n0 = int(n0) if n0 <= _MAX_NODES else 1    # (over budget: the loop says)
+            self._grid(k, n0, np.r_[sparse[sparse > (n0 - 1) * h],
+                                    _end_samples(n0, h, self._e_top)])
+            self._sparse_done.add(k)
+        for it in range(8):
+            g = self._grid(k)
+            n = g.kappa.shape[0]
+            q_end = (n - 1) * h
+            i0 = int(np.searchsorted(self._env_q, q_end, side="right"))
+            qe = self._env_q[i0:]
+            per = max(1, _CHUNK // (3 * (n + qe.size) * self.top.size))
+            T = np.empty((z.size, n + qe.size))
+            E = np.empty((z.size, qe.size + 1))
+            envs = []
+            for s in range(0, z.size, per):
+                zz = z[s:s + per]
+                env = self._envelope(g.absS, g.kappa.real, zz)       # (., n, 3)
+                # (kept whole for one chunk; reduced at once for several)
+                envs.append(env if per >= z.size else
+                            np.cumsum(env, axis=1).max(axis=2))
+                Ee = self._envelope(self._env_absS[i0:], self._env_re[i0:], zz)
+                Es = np.concatenate([env, Ee], axis=1).max(axis=2)
+                qs = np.concatenate([np.arange(n) * h, qe])
+                seg = (Es[:, 1:] + Es[:, :-1]) * np.diff(qs)        # 2 x trapezoid
+                T[s:s + per, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
+                T[s:s + per, -1] = 0.0
+                E[s:s + per] = Es[:, n - 1:]
+            done = T[:, n - 1] <= thr
+            if done.all():
+                break
+            # Extend: to the predicted crossing, never beyond the first
+            # sample whose bound already meets thr (so each round progresses).
+            bad = ~done
+            ok_e = T[bad, n:] <= thr[bad, None]
+            sure = np.where(ok_e.any(axis=1),
+                            qe[np.argmax(ok_e, axis=1)] if qe.size else q_end,
+                            qe[-1] if qe.size else q_end + h)
+            guess = _predict(np.r_[q_end, qe], E[bad], 0.25 * thr[bad])
+            Q = sure if it >= 3 else np.minimum(
+                sure, np.maximum(1.03 * guess, 1.05 * q_end + h))
+            n_new = int(np.ceil(Q.max() / h)) + 1
+            if n_new > _MAX_NODES:
+                fail(int(np.flatnonzero(bad)[np.argmax(Q)]), n_new)
+            self._grid(k, n_new, _end_samples(n_new, h, self._e_top))
+        last = np.argmax(T[:, :n] <= thr[:, None], axis=1)
+        last = np.where(T[:, n - 1] <= thr, last, n - 1)
+        i = np.arange(z.size)
+        # Rounding scale of V c in the stresses: (h / pi) max_s sum_{j <= last} env.
+        lb = np.concatenate([e if e.ndim == 2 else np.cumsum(e, axis=1).max(axis=2)
+                             for e in envs])
+        return _Plan(last=last, tail=T[i, last], lb=lb[i, last] * (h / np.pi))
 
     # -- evaluation ---------------------------------------------------------
 
@@ -581,32 +732,46 @@ class ResponseSolver:
         xlo, xhi = float(x.min()), float(x.max())
         lo, hi = self._support(z, self.rtol)
         tol_abs = 0.3 * self.rtol * self._scale_guess(z, lo, hi)
-        k, qmax = self._plan(z, xlo, xhi, tol_abs)
+        k = self._ladder(xlo, xhi, lo, hi)
+        uniform = _is_uniform(x)
         nz = z.size
         P = np.empty((6, nz, x.size))
         scale = np.zeros(nz)
         hstep = np.empty(nz)
+        qmax = np.empty(nz)
         todo = np.arange(nz)
         alias = np.zeros(nz)
         trunc = np.zeros(nz)
         noise = np.zeros(nz)
+
+        def fail(i, nodes, sel=None):
+            raise ValueError(
+                f"x range [{xlo:g}, {xhi:g}] is too wide for depth z = "
+                f"{z[sel][i]:g}: an alias-free grid would need {nodes:.3g} "
+                f"wavenumbers (limit {_MAX_NODES:.0e}); ask for a narrower x "
+                "range (the response there is supported in about "
+                f"[{lo[sel][i]:.4g}, {hi[sel][i]:.4g}])")
+
         for _ in range(_MAX_HALVINGS + 2):
             if todo.size == 0:
                 break
             for kk in np.unique(k[todo]):
                 sel = todo[k[todo] == kk]
-                out = self._evaluate_grid(x, z[sel], int(kk), qmax[sel])
-                P[:, sel], alias[sel], trunc[sel], noise[sel], scale[sel] = out
+                kk = int(kk)
+                plan = self._plan(kk, z[sel], 0.25 * tol_abs[sel],
+                                  lambda i, nodes, sel=sel: fail(i, nodes, sel))
+                out = self._evaluate_grid(x, z[sel], kk, plan, uniform,
+                                          lo[sel], hi[sel])
+                P[:, sel], alias[sel], noise[sel], scale[sel] = out
+                trunc[sel] = plan.tail
                 hstep[sel] = 2.0 ** -kk
+                qmax[sel] = plan.last * 2.0 ** -kk
             err = alias + trunc + noise
             target = self.rtol * scale
             bad = err > target
             # Truncation too large for the measured scale: longer q range.
             short = bad & (trunc > 0.5 * target) & (tol_abs > 0.3 * target)
-            if short.any():
-                tol_abs[short] = 0.3 * target[short]
-                qmax[short] = np.maximum(qmax[short], self._plan(
-                    z[short], xlo, xhi, tol_abs[short])[1])
+            tol_abs = np.where(short, 0.3 * target, tol_abs)
             # Images too close: halve the step (unless rounding dominates the
             # difference p_h - p_2h, where a finer step cannot help).
             images = bad & (alias > 0.5 * target) & (alias > 4 * noise)
@@ -630,66 +795,104 @@ class ResponseSolver:
         """Largest ladder index allowed by the node budget."""
         return np.floor(np.log2(_MAX_NODES / np.maximum(qmax, 1e-300)))
 
-    def _evaluate_grid(self, x, z, k, qmax):
-        """Fields; absolute alias, truncation and rounding estimates; scales.
+    def _evaluate_grid(self, x, z, k, plan, uniform, lo, hi):
+        """Fields; absolute alias and rounding estimates; scales.
 
-        Grid step ``h = 2^-k``; ``qmax`` per depth.
+        Grid step ``h = 2^-k``, nodes ``0 .. plan.last`` per depth.  The
+        step-``2h`` field needs no second sum: every other node of the
+        ``h`` grid gives ``p_2h(x) = p_h(x) + p_h(x + pi/h)`` (the period
+        halves), so ``|p_h - p_2h|`` is ``|p_h|`` half a period away, the
+        same sum with the coefficients times ``(-1)^j``.  The fields, these
+        shifted stresses and ``sigma_zz`` on one whole period (the probes of
+        the scale) come from one packed transform and one FFT.
         """
-        h = 2.0 ** -k
-        n = int(np.ceil(qmax.max() / h)) + 2
-        n += n % 2                               # even: the 2h grid nests
-        kappa, B = self._grid(k, n)
-        lo, hi = self._support(z, self.rtol)
-        probes = np.linspace(lo, hi, 97)         # (97, nz) support of each z
-        uniform = _is_uniform(x)
+        g = self._grids[k]
+        h = g.h
+        n = int(plan.last.max()) + 1
+        kappa, B = g.kappa[:n], g.B[:n]
+        nz, m = z.size, x.size
         # Rounding of the sums (relative to sum |a|): phases q x, FFTs.
         # (the phases q x carry the rounding eps |x| of the points asked for).
-        direct = _EPS * (2 * qmax.max() * np.abs(x).max()
-                         + 16 * math.log2(n + x.size) + 16)
-        P = np.empty((6, z.size, x.size))
-        err_alias = np.empty(z.size)
-        err_trunc = np.empty(z.size)
-        err_noise = np.empty(z.size)
-        scale = np.empty(z.size)
-        per = max(1, _CHUNK // (6 * n))
-        w_sig = np.stack([self.star.vz ** 2, self.star.vx ** 2,
-                          self.star.vx * self.star.vz])
-        for s in range(0, z.size, per):
-            zz = z[s:s + per]
-            # Q(q_j, z) for all nodes: (nzc, n, 6); weights of the trapezoid.
-            Q = np.einsum("qnm,zqm->zqn", B, np.exp(kappa[None] * zz[:, None, None]))
-            nodes = np.arange(n) * h
-            cut = nodes[None, :] <= qmax[s:s + per, None] + h
-            Q *= cut[:, :, None]
-            a = Q * (h / np.pi)
-            a[:, 0] *= 0.5
-            a = np.moveaxis(a, 1, -1)                       # (nzc, 6, n)
-            a2 = 2.0 * a[..., ::2]                          # step 2h
-            l1 = np.abs(a).sum(axis=2).max(axis=1)          # (nzc,)
-            f_h = _sum(a, h, x, uniform)
-            f_2h = _sum(a2, 2 * h, x, uniform)
-            P[:, s:s + per] = np.moveaxis(f_h, 1, 0)
-            sig_h = np.einsum("sn,znx->zsx", w_sig, f_h)
-            sig_2h = np.einsum("sn,znx->zsx", w_sig, f_2h)
-            alias = np.abs(sig_h - sig_2h).max(axis=(1, 2))
-            # Scale: max |sigma_zz| over x asked and over probes of support.
-            pr = np.stack([_sum(a[i:i + 1], h, probes[:, s + i], True)[0]
-                           for i in range(zz.size)])           # (nzc, 6, 97)
-            szz_pr = np.einsum("n,znx->zx", w_sig[0], pr)
-            scale[s:s + per] = np.maximum(np.abs(sig_h[:, 0]).max(axis=1),
-                                          np.abs(szz_pr).max(axis=1))
-            # Envelope tail beyond the cut-off and rounding.
-            tail = self._tail(zz)
-            idx = np.searchsorted(self._qc, qmax[s:s + per], side="right") - 1
-            tr = tail[np.arange(zz.size), np.clip(idx, 0, self._qc.size - 1)]
-            # Rounding: of the transform, and of V c where the eigenvectors
-            # are nearly parallel (c large, cancelling).
-            lb = np.einsum("qnm,zqm->zn", np.abs(B) * (h / np.pi),
-                           np.exp(kappa.real[None] * zz[:, None, None])).max(axis=1)
-            err_alias[s:s + per] = alias
-            err_trunc[s:s + per] = tr
-            err_noise[s:s + per] = direct * l1 + 100 * _EPS * lb
-        return P, err_alias, err_trunc, err_noise, scale
+        xabs = max(abs(x[0]), abs(x[-1])) if uniform else np.abs(x).max()
+        direct = _EPS * (2 * n * h * xabs + 16 * math.log2(2 * n + m) + 16)
+        # Probes of the scale: sigma_zz at x_j = j L / N (one period L),
+        # about 96 of them across the estimated support at each depth.
+        L = 2 * np.pi / h
+        N = sp_fft.next_fast_len(max(64, int(96 * L / np.min(hi - lo)) + 1))
+        # (each period folded about the middle of that depth's support)
+        mid = 0.5 * (lo + hi)[:, None]
+        xp = (np.arange(N) * (L / N) - mid + L / 2) % L - L / 2 + mid
+        inside = (xp >= lo[:, None]) & (xp <= hi[:, None])       # (nz, N)
+        j = np.arange(n)
+        # Trapezoid weights and the cut-off of each depth; -(-1)^j.
+        wts = np.where(j <= plan.last[:, None], h / np.pi, 0.0)
+        wts[:, 0] *= 0.5
+        sign = (j & 1) * 2.0 - 1.0
+        per = max(1, _CHUNK // (6 * (n + m)))
+        P = np.empty((6, nz, m))
+        err_alias = np.empty(nz)
+        scale = np.empty(nz)
+        l1 = np.empty(nz)
+        for s in range(0, nz, per):
+            c = min(per, nz - s)
+            e = np.exp(kappa * z[s:s + per, None, None])
+            e *= wts[s:s + per, :, None]
+            a = np.empty((c, 9, n), complex)
+            np.einsum("qnm,zqm->znq", B, e, out=a[:, :6])       # weighted Q
+            np.einsum("sn,znq->zsq", self._w_sig, a[:, :6], out=a[:, 6:])
+            a[:, 6:] *= sign                                     # p_h - p_2h
+            f = _sum(a.reshape(9 * c, n), h, x, uniform).reshape(c, 9, m)
+            P[:, s:s + per] = f[:, :6].swapaxes(0, 1)
+            err_alias[s:s + per] = np.abs(f[:, 6:]).reshape(c, -1).max(axis=1)
+            probe = _period_sum(a[:, 6] * sign, N)                # sigma_zz, (c, N)
+            probe = np.where(inside[s:s + per], np.abs(probe), 0.0).max(axis=1)
+            szz = np.abs(self._w_sig[0] @ f[:, :6]).max(axis=1)
+            scale[s:s + per] = np.maximum(szz, probe)
+            l1[s:s + per] = np.abs(a[:, :6]).sum(axis=2).max(axis=1)
+        # Rounding: of the transform, and of V c where the eigenvectors
+        # are nearly parallel (c large, cancelling).
+        err_noise = direct * l1 + 100 * _EPS * plan.lb
+        return P, err_alias, err_noise, scale
+
+
+def _end_samples(n, h, e_top):
+    """Envelope samples past the end ``(n - 1) h`` of a grid: the nodes
+    ``end + 2^i h`` up to about twice the end (and below ``2^e_top``)."""
+    j = n - 1 + 2 ** np.arange(1, max(1, math.ceil(math.log2(n))) + 1)
+    return j[j * h < 2.0 ** e_top] * h
+
+
+def _solve(A, b):
+    """``x`` of ``A x = b`` for stacked (nq, m, m), (nq, m, 1): shape (nq, m).
+    Two by two (the horizontal star) by Cramer's rule, accurate to
+    ``cond(A) eps`` like elimination, without the batched LAPACK overhead."""
+    if A.shape[-1] == 2:
+        a, b_, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+        r0, r1 = b[:, 0, 0], b[:, 1, 0]
+        det = a * d - b_ * c
+        return np.stack([(d * r0 - b_ * r1) / det, (a * r1 - c * r0) / det], axis=1)
+    return np.linalg.solve(A, b)[:, :, 0]
+
+
+def _predict(q, E, thr):
+    """First ``q`` where the tail ``(2/pi) int_q^inf E`` of a Gaussian-in-
+    ``q^2`` interpolation of samples ``E`` (nz, len(q)) drops to ``thr``.
+
+    A prediction only (the grid is then checked with the trapezoid bound):
+    each interval is interpolated log-linearly in ``q^2`` on 32 sub-points.
+    """
+    t = np.arange(32) / 32.0
+    q2 = q * q
+    Q2 = np.append((q2[:-1, None] + np.diff(q2)[:, None] * t).ravel(), q2[-1])
+    lE = np.log(np.maximum(E, 1e-300))
+    lsub = lE[:, :-1, None] + (lE[:, 1:] - lE[:, :-1])[:, :, None] * t
+    Es = np.exp(np.concatenate([lsub.reshape(E.shape[0], -1), lE[:, -1:]], axis=1))
+    Qs = np.sqrt(Q2)
+    seg = (Es[:, 1:] + Es[:, :-1]) * np.diff(Qs)
+    T = np.zeros_like(Es)
+    T[:, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
+    ok = T <= thr[:, None]
+    return Qs[np.argmax(ok, axis=1)]
 
 
 def _is_uniform(x):
@@ -714,67 +917,120 @@ def _chirp(t, k):
     """``exp(i t k^2)`` for integers ``k``, accurate to rounding for any size
     of the phase: ``t k^2`` is formed exactly as a double-double (Dekker) and
     reduced modulo ``2 pi`` before the exponential."""
-    K = (k.astype(float)) ** 2                       # exact below 2^53
-    p, err = _two_product(t, K)
-    nq = np.rint(p / (2 * math.pi))
+    K = k.astype(float)
+    K *= K                                           # exact below 2^53
+    if K.size and K.max() < 2.0 ** 22 and abs(t) < 1e300:
+        # t = t_hi + t_lo with t_hi on 31 bits: t_hi K is exact and the
+        # rounding of t_lo K is 2^-31 of the phase times eps.
+        e = math.frexp(t)[1]
+        t_hi = math.ldexp(round(math.ldexp(t, 31 - e)), e - 31)
+        p = t_hi * K
+        err = (t - t_hi) * K
+    else:
+        p, err = _two_product(t, K)
+    nq = np.rint(p * (1 / (2 * math.pi)))
     r = ((p - nq * _C1) - nq * _C2) - nq * _C3 + err
-    return np.exp(1j * r)
+    out = np.empty(r.shape, complex)
+    np.cos(r, out=out.real)
+    np.sin(r, out=out.imag)
+    return out
 
 
 def _czt_plan(theta, offset, n, m):
-    """Chirps and kernel transform of :func:`_czt_sum`; small plans are
+    """Chirps and kernel transform of :func:`_czt_real`; small plans are
     cached (the app evaluates many depths on the same ``x`` and steps)."""
-    if n + m <= 1 << 16:
-        return _czt_plan_cached(theta, offset, n, m)
-    return _czt_plan_build(theta, offset, n, m)
+    length = sp_fft.next_fast_len(m + 2 * n - 2, real=False)
+    ncap = (length - m + 2) // 2        # every n up to ncap shares the plan
+    if length <= 1 << 16:
+        return _czt_plan_cached(theta, offset, ncap, m, length)
+    return _czt_plan_build(theta, offset, ncap, m, length)
 
 
-def _czt_plan_build(theta, offset, n, m):
-    length = sp_fft.next_fast_len(n + m - 1, real=False)
-    t = theta / 2
-    # e^{i n offset}: the phase n * offset is the q x of the sum, formed
+def _czt_plan_build(theta, offset, ncap, m, length):
+    chirp = _chirp(theta / 2, np.arange(m + ncap - 1))
+    # e^{i j offset}: the phase j * offset is the q x of the sum, formed
     # directly, so it carries only the rounding of x itself.
-    pre = _chirp(t, np.arange(n)) * np.exp(1j * offset * np.arange(n))
-    k = np.arange(length)
-    k = np.where(k < m, k, k - length)               # lags -(n-1) .. m-1
-    kernel = sp_fft.fft(np.conj(_chirp(t, k)))
-    post = _chirp(t, np.arange(m))
-    for arr in (pre, kernel, post):
+    e = np.exp(1j * offset * np.arange(ncap))
+    # Halved for j != 0 (the two halves of Re F, see _czt_real).
+    pre = chirp[:ncap] * e
+    pre[1:] *= 0.5
+    pre_neg = np.conj(e)
+    pre_neg *= chirp[:ncap]
+    pre_neg *= 0.5
+    v = np.conj(chirp)
+    kernel = np.zeros(length, complex)
+    kernel[:m + ncap - 1] = v                        # lags 0 .. m + ncap - 2
+    kernel[length - ncap + 1:] = v[ncap - 1:0:-1]    # lags -(ncap - 1) .. -1
+    kernel = sp_fft.fft(kernel, overwrite_x=True)
+    post = chirp[:m].copy()
+    for arr in (pre, pre_neg, kernel, post):
         arr.flags.writeable = False
-    return length, pre, kernel, post
+    return length, ncap, pre, pre_neg, kernel, post
 
 
 _czt_plan_cached = lru_cache(maxsize=64)(_czt_plan_build)
 
 
-def _czt_sum(a, theta, offset, m):
-    """``sum_n a_n exp(i n (offset + j theta))`` for ``j < m`` (last axis).
+def _czt_real(a, theta, offset, m):
+    """``Re sum_j a_j exp(i j (offset + k theta))`` for ``k < m`` (last axis).
 
-    Bluestein: ``n j = (n^2 + j^2 - (j - n)^2) / 2`` turns the sum into a
-    convolution, done by FFT; the chirps come from :func:`_chirp`, so the
-    result is accurate to ``~ eps log(n + m) sum |a|`` however large the
-    grid (``scipy.signal.czt`` loses ``~ eps theta (n + m)^2`` instead).
+    Two real results per complex transform: ``Re F_a = sum_{|j| < n}
+    at_j e^{i j t}`` with ``at_j = a_j / 2``, ``at_{-j} = conj(a_j) / 2``
+    (``at_0 = Re a_0``) is real, so rows ``a, b`` are summed together as
+    ``at + i bt`` and read off as the real and imaginary parts.  Bluestein:
+    ``j k = (j^2 + k^2 - (k - j)^2) / 2`` turns the sum into a convolution,
+    done by FFT; the chirps come from :func:`_chirp`, so the result is
+    accurate to ``~ eps log(n + m) sum |a|`` however large the grid
+    (``scipy.signal.czt`` loses ``~ eps theta (n + m)^2`` instead).
     """
+    shape, n = a.shape[:-1], a.shape[-1]
+    a = a.reshape(-1, n)
+    r = a.shape[0]
+    length, ncap, pre, pre_neg, kernel, post = _czt_plan(float(theta),
+                                                         float(offset), n, m)
+    if r % 2:
+        a = np.concatenate([a, np.zeros((1, n), complex)])
+    A, Bb = a[0::2], a[1::2]
+    o = ncap - 1                                     # index of j = 0
+    U = np.zeros((A.shape[0], length), complex)
+    U[:, o] = (A[:, 0].real + 1j * Bb[:, 0].real) * pre[0]
+    U[:, o + 1:o + n] = (A[:, 1:] + 1j * Bb[:, 1:]) * pre[1:n]
+    U[:, o - n + 1:o] = ((np.conj(A[:, 1:]) + 1j * np.conj(Bb[:, 1:]))
+                         * pre_neg[1:n])[:, ::-1]
+    F = sp_fft.fft(U, axis=-1, overwrite_x=True)
+    F *= kernel
+    G = sp_fft.ifft(F, axis=-1, overwrite_x=True)[:, o:o + m] * post
+    out = np.empty((2 * G.shape[0], m))
+    out[0::2], out[1::2] = G.real, G.imag
+    return out[:r].reshape(shape + (m,))
+
+
+def _period_sum(a, N):
+    """``Re sum_j a_j exp(2 pi i j k / N)`` for ``k < N`` (one period of the
+    trapezoid sum, ``x_k = k L / N``): the nodes folded modulo ``N``, one
+    inverse FFT."""
     n = a.shape[-1]
-    length, pre, kernel, post = _czt_plan(float(theta), float(offset), n, m)
-    u = sp_fft.fft(a * pre, n=length, axis=-1)
-    return sp_fft.ifft(u * kernel, axis=-1)[..., :m] * post
+    if n > N:
+        pad = -n % N
+        a = np.concatenate([a, np.zeros(a.shape[:-1] + (pad,), complex)], axis=-1)
+        a = a.reshape(a.shape[:-1] + (-1, N)).sum(axis=-2)
+    return sp_fft.ifft(a, n=N, axis=-1).real * N
 
 
 def _sum(a, h, x, uniform):
     """Re sum_j a_j exp(i j h x) along the last axis, evaluated at x.
 
     ``a`` has shape (..., n); returns (..., len(x)).  Uniform ``x``: one
-    accurate chirp-z transform (:func:`_czt_sum`); otherwise (and for the
-    rare grids whose chirp phases exceed the exact reduction of
+    accurate packed chirp-z transform (:func:`_czt_real`); otherwise (and
+    for the rare grids whose chirp phases exceed the exact reduction of
     :func:`_chirp`) a direct sum, in blocks of ``x``.
     """
     n = a.shape[-1]
     if uniform:
         dx = (x[-1] - x[0]) / (x.size - 1)
         # The chirp reduction is exact while t k^2 / 2 pi < 2^30 (_chirp).
-        if h * dx / 2 * (n + x.size) ** 2 < 2 * math.pi * 2.0 ** 29:
-            return _czt_sum(a, h * dx, h * x[0], x.size).real
+        if h * dx / 2 * (2 * n + x.size) ** 2 < 2 * math.pi * 2.0 ** 29:
+            return _czt_real(a, h * dx, h * x[0], x.size)
     out = np.empty(a.shape[:-1] + (x.size,))
     mb = max(1, 2_000_000 // max(n, 1))
     qn = h * np.arange(n)

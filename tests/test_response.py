@@ -638,3 +638,154 @@ def test_lean_eigen_path_matches_polished(star, p, load):
         err = np.abs(_stresses(a) - _stresses(b)).max() / np.abs(b.sigma_zz).max()
         assert err <= a.error_estimate + b.error_estimate, (z, err)
         assert a.error_estimate <= 1e-6
+
+
+# ---------------------------------------------------------------------------
+# Internals of the fast path: packed transforms, the step-2h identity, the
+# sampled envelope, the eigen-solve count
+# ---------------------------------------------------------------------------
+
+def _module():
+    import sys
+    return sys.modules["dfcn.response"]
+
+
+@pytest.mark.parametrize("rows,n,m", [(1, 7, 40), (3, 200, 333), (9, 79, 1000)])
+def test_packed_chirp_z_sum_matches_direct(rows, n, m):
+    """Two real sums per complex transform (odd row counts, complex a_0)."""
+    mod = _module()
+    rng = np.random.default_rng(rows + n)
+    a = rng.normal(size=(rows, n)) + 1j * rng.normal(size=(rows, n))
+    x = np.linspace(-13.0, 29.0, m)
+    h = 2.0 ** -5
+    fast = mod._sum(a, h, x, True)
+    direct = (a @ np.exp(1j * np.outer(h * np.arange(n), x))).real
+    assert fast.shape == (rows, m)
+    assert np.abs(fast - direct).max() / np.abs(a).sum(axis=1).max() < 1e-14
+
+
+def test_step_2h_field_is_the_half_period_shift():
+    """p_h - p_2h = -Re sum (-1)^j a_j e^{i j h x} (what the alias estimate
+    evaluates): the step-2h trapezoid sum is p_h(x) + p_h(x + pi / h)."""
+    mod = _module()
+    rng = np.random.default_rng(7)
+    n, h = 64, 0.125
+    a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
+    x = np.linspace(-5.0, 7.0, 300)
+    p_h = mod._sum(a, h, x, True)
+    p_2h = mod._sum(2 * a[:, ::2], 2 * h, x, True)
+    sign = np.where(np.arange(n) % 2 == 0, -1.0, 1.0)
+    shifted = mod._sum(a * sign, h, x, True)
+    np.testing.assert_allclose(p_h - p_2h, shifted, atol=1e-13)
+    np.testing.assert_allclose(p_2h, p_h + mod._sum(a, h, x + np.pi / h, False),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("n,N", [(50, 64), (300, 64)])
+def test_period_sum_matches_direct(n, N):
+    mod = _module()
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
+    k = np.arange(N)
+    direct = (a @ np.exp(2j * np.pi * np.outer(np.arange(n), k) / N)).real
+    np.testing.assert_allclose(mod._period_sum(a, N), direct, atol=1e-12 * n)
+
+
+def test_two_by_two_solve():
+    mod = _module()
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(50, 2, 2)) + 1j * rng.normal(size=(50, 2, 2))
+    b = rng.normal(size=(50, 2, 1)) + 1j * rng.normal(size=(50, 2, 1))
+    np.testing.assert_allclose(mod._solve(A, b), np.linalg.solve(A, b)[:, :, 0],
+                               rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("star,p,load,z,rtol", [
+    ("horizontal", 3.0, HH, 1.0, 1e-3),
+    ("horizontal", 3.0, HH, 1000.0, 1e-6),
+    ("vertical", 2.0, V15, 0.5, 1e-8),
+    ("vertical", 1.01, V15, 20.0, 1e-4),
+])
+def test_sampled_envelope_tail_bounds_the_dense_one(star, p, load, z, rtol):
+    """The tail bound from the grid, the few nodes past its end and the
+    dyadic samples is above the envelope integrated on a dense grid."""
+    s = ResponseSolver(star, p, load, rtol)
+    x = np.linspace(-3 - 1.2 * z, 3 + 1.2 * z, 401)
+    r = s.evaluate(x, z)
+    h, qmax = float(r.q_step), float(r.q_max)
+    k = int(round(-math.log2(h)))
+    lo, hi = s._support(np.array([z]), rtol)
+    tol = 0.3 * rtol * s._scale_guess(np.array([z]), lo, hi)
+    plan = s._plan(k, np.array([z]), 0.25 * tol, None)
+    q0 = plan.last[0] * h
+    assert q0 <= qmax
+    q = q0 + np.geomspace(1e-3 * h, 2 * math.sqrt(720) / load.width, 3000)
+    kappa, B = s._modes(q)
+    env = np.einsum("qnm,qm->qn", np.abs(B), np.exp(kappa.real * z))
+    w = np.abs(np.stack([s.star.vz ** 2, s.star.vx ** 2, s.star.vx * s.star.vz]))
+    env = (env @ w.T).max(axis=1)          # envelopes of the three stresses
+    dense = np.trapezoid(env, q) / np.pi
+    assert dense <= plan.tail[0] <= 0.25 * tol[0]
+
+
+def test_cold_call_eigen_solves(monkeypatch):
+    """A cold evaluate solves the eigenproblem in one call (the grid to the
+    a priori cut-off, the nodes past its end and the dyadic envelope
+    samples), at few wavenumbers beyond the grid; a new depth reuses them."""
+    mod = _module()
+    calls = []
+    orig = mod.decaying_modes
+    monkeypatch.setattr(mod, "decaying_modes",
+                        lambda fp, q, **kw: calls.append(np.size(q)) or orig(fp, q, **kw))
+    s = ResponseSolver("horizontal", 3.0, HH, 1e-3)
+    x = np.linspace(-8.0, 8.0, 1000)
+    r = s.evaluate(x, 1.0)
+    nodes = int(round(float(r.q_max / r.q_step)))
+    assert len(calls) == 1 and sum(calls) <= nodes + 30, (calls, nodes)
+    calls.clear()
+    s.evaluate(x, 1.5)
+    assert calls == []
+    # Deep: a new step of the ladder, again in one call.
+    s.evaluate(np.linspace(-620.0, 620.0, 1000), 1000.0)
+    assert len(calls) == 1
+
+
+def test_large_q_decay_rate_closed_form():
+    """kappa_n -> -i q vx_n / vz_n + J_nn / vz_n at large q: the slowest
+    decaying rate is min_n (1 + P_{n+2} + P_{n-2}) / vz_n (vz_n > 0)."""
+    for star, kw in (("horizontal", dict(p=3.0)), ("vertical", dict(p=2.0)),
+                     (-0.3, dict(p=5.0)), ("vertical", dict(anisotropy=1.2, tilt=0.15))):
+        s = ResponseSolver(star, kw.get("p"), GaussianLoad({int(Star(star).top[0]): 1.0}, 0.3),
+                           1e-6, **{k: v for k, v in kw.items() if k != "p"})
+        kappa, _ = s._modes(np.array([1e5]))
+        assert -kappa.real.max() == pytest.approx(s._large_q_rate, rel=1e-4)
+
+
+def test_scale_probes_cover_a_support_off_the_x_range():
+    """x asked only far right of the load: the error estimate is relative to
+    the peak of the response (probed over the support on one period), and
+    bounds the error with that normalisation."""
+    load = GaussianLoad({0: 1.0}, 0.2)
+    s = ResponseSolver(-0.3, 2.0, load, 1e-6)
+    x = np.linspace(4.0, 9.0, 300)
+    far = s.evaluate(x, 0.5)
+    tight = ResponseSolver(-0.3, 2.0, load, 1e-11).evaluate(x, 0.5)
+    peak = np.abs(s.evaluate(np.linspace(-6.0, 9.0, 3001), 0.5).sigma_zz).max()
+    assert peak > 20 * np.abs(far.sigma_zz).max()
+    err = np.abs(_stresses(far) - _stresses(tight)).max()
+    assert far.error_estimate <= 1e-6
+    assert err <= far.error_estimate * peak
+
+
+@pytest.mark.parametrize("t,kmax", [(0.012345678901234567, 2000), (3.3e-4, 9000)])
+def test_chirp_phases_exact_against_mpmath(t, kmax):
+    """exp(i t k^2) to rounding for phases up to 5e4 rad, on both the split
+    (k^2 < 2^22) and the double-double (larger k) paths."""
+    mod = _module()
+    k = np.arange(kmax)
+    got = mod._chirp(t, k)
+    sample = np.unique(np.r_[0, 1, 7, np.linspace(0, kmax - 1, 40).astype(int)])
+    with mp.workdps(40):
+        tt = mp.mpf(t)
+        ref = np.array([complex(mp.expj(tt * int(j) ** 2)) for j in sample])
+    assert np.abs(got[sample] - ref).max() < 1e-15     # plain t k^2: ~5e-12
