@@ -123,7 +123,7 @@ from ._checks import real_array, real_scalar
 from .fixed import FixedPoint, fixed_point
 from .linear import fourier_operator
 from .slab import _two_product
-from .spectrum import check_conditioning, decaying_modes, low_q
+from .spectrum import _low_q, check_conditioning, decaying_modes
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
@@ -289,7 +289,7 @@ class SlowBranches(NamedTuple):
 def _slow_branches(fp):
     """Per-branch ``c_j``, ``D_j`` from :func:`dfcn.spectrum.low_q` (exact
     second-order perturbation theory), as peak slopes, descending."""
-    lq = low_q(fp.star, anisotropy=fp.anisotropy, tilt=fp.tilt)
+    lq = _low_q(check_conditioning(fp))
     # low_q's "minus" branch exp(i q (x - c_minus z)) peaks at x = +c_minus z.
     return SlowBranches(c=np.array([lq.c_minus, -lq.c_plus]),
                         D=np.array([lq.D_minus, lq.D_plus]))

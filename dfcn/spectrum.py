@@ -271,6 +271,7 @@ class _Deflation:
     q_cluster: float     # smallest singular value of E J F: the fast scale
     symmetric: bool      # fixed point invariant under x -> -x
     mirror_basis: np.ndarray   # V with V^-1 M V real (reduced space)
+    J: np.ndarray        # the Jacobian itself (6x6)
 
 
 #: ln(max P / min P) allowed for the linearisation.  Beyond a density ratio
@@ -317,8 +318,8 @@ def _is_mirror_symmetric(fp):
     star = fp.star
     if not star.symmetric:
         return False
-    return bool(np.allclose(fp.P[list(star.mirror)], fp.P, rtol=8 * _EPS,
-                            atol=0.0))
+    P = fp.P
+    return bool((np.abs(P[list(star.mirror)] - P) <= 8 * _EPS * P).all())
 
 
 @lru_cache(maxsize=256)
@@ -387,7 +388,7 @@ def _deflation_cached(star, P_bytes, logP_bytes, symmetric):
                       lam0=lam0, mu=mu,
                       q_cluster=float(np.linalg.svd(ejf,
                                                     compute_uv=False)[-1]),
-                      symmetric=symmetric, mirror_basis=V)
+                      symmetric=symmetric, mirror_basis=V, J=J)
 
 
 def _cache_key(fp):
@@ -1150,7 +1151,7 @@ def _roots_direct(fp, df, A, Aabs, q):
     return z
 
 
-def _roots_fast(fp, q):
+def _roots_fast(fp, q, key=None):
     """All ``k`` roots for real ``q`` (rows, unsorted) by continuation.
 
     The ``|q|`` are sorted; anchors (every ``_LEVEL0``-th, at least 16 of
@@ -1163,7 +1164,7 @@ def _roots_fast(fp, q):
     near-double roots) are recomputed by the accurate path :func:`_roots`;
     so are ``q = 0`` and ``|q| > 1e15``.
     """
-    key = _cache_key(fp)
+    key = _cache_key(fp) if key is None else key
     A, Aabs = _bivariate_cached(*key)
     k = A.shape[1] - 1
     qa = np.abs(q)
@@ -1292,7 +1293,8 @@ def decaying_modes(fp, q, *, polish=True):
         kappa, order = _decaying(w, q, m)
         vectors = np.take_along_axis(vec, order[:, None, :], axis=2)
         return DecayingModes(q=q, kappa=kappa, vectors=vectors)
-    w = _roots_fast(fp, q)
+    key = _cache_key(fp)
+    w = _roots_fast(fp, q, key)
     kappa, _ = _decaying(w, q, m)
     # Distance of each decaying root to the nearest other root: rows with
     # near-double roots (the isotropic cluster) take the accurate path.
@@ -1306,7 +1308,8 @@ def decaying_modes(fp, q, *, polish=True):
         vectors[close] = np.take_along_axis(vc, order[:, None, :], axis=2)
     far = ~close
     if far.any():
-        vectors[far] = _null_vectors(fp, q[far], kappa[far])
+        vectors[far] = _null_vectors(_deflation_cached(*key), fp, q[far],
+                                     kappa[far])
     return DecayingModes(q=q, kappa=kappa, vectors=vectors)
 
 
@@ -1337,7 +1340,7 @@ _SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 _PROBE = (1.0 + np.arange(6) / 7.0) * np.exp(2.399963j * np.arange(6))
 
 
-def _null_vectors(fp, q, kappa):
+def _null_vectors(df, fp, q, kappa):
     """Unit eigenvectors (nq, 6, m) of Eq. linearh for accurate roots.
 
     Far below the fast scale (``|q| <= 1e-3 q_cluster``, where the slow
@@ -1349,8 +1352,6 @@ def _null_vectors(fp, q, kappa):
     accuracy of a plain eigensolver).  An exactly singular LU (a pivot
     of exactly zero, not seen in practice) falls back to batched eig.
     """
-    df = _deflation(fp)
-    star = fp.star
     qa = np.abs(q)
     # kappa(-q) = conj(kappa(q)): solve at |q|, conjugate back.
     neg = q < 0
@@ -1361,7 +1362,7 @@ def _null_vectors(fp, q, kappa):
         vec[low] = _structured_vectors(df, qa[low], kap[low])
     high = np.flatnonzero(~low)
     if high.size:
-        J = boltzmann_jacobian(fp.P)
+        J, star = df.J, fp.star
         # A shift off kappa by a relative 6e-14 in a generic direction: the
         # vector moves by ~6e-14 |kappa| / gap (the accuracy of a plain
         # eigensolver), and no symmetry can make a pivot exactly zero.
@@ -1424,7 +1425,11 @@ def low_q(star, p=None, *, anisotropy=None, tilt=None):
     ``Y = (-i W S F - i c_j W C F) (E J F)^-1 (-i E S U - i c_j E C U)``.
     No fitting is involved.
     """
-    fp = _resolve(star, p, anisotropy, tilt)
+    return _low_q(_resolve(star, p, anisotropy, tilt))
+
+
+def _low_q(fp):
+    """:func:`low_q` of a checked fixed point."""
     df = _deflation(fp)
     if df.lam0 is None:
         raise ValueError(
