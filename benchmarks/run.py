@@ -467,6 +467,22 @@ def bench_response(R, timer, quick):
                     ("within reference accuracy" if err <= est + 2 * valid else "no"))
                 row["dfcn"].append(dict(rtol=rtol, time=t, error=err,
                                         estimate=est, bounded=bounded))
+            # Warm: a new depth on a ResponseSolver that has answered a
+            # nearby one (the explorer's depth slider), at rtol 1e-3.
+            # Each timing on a fresh solver, so that z itself is new to it.
+            solver_cls = api("ResponseSolver")
+            if solver_cls is not None:
+                t = np.inf
+                for _ in range(2 if quick else 7):
+                    _clear_response_caches()
+                    solver = solver_cls(star, p, load, 1e-3)
+                    solver.evaluate(x, 1.05 * z)
+                    t0 = time.perf_counter()
+                    res = solver.evaluate(x, z)
+                    t = min(t, time.perf_counter() - t0)
+                szz = np.asarray(res.sigma_zz).reshape(-1)
+                row["warm"] = dict(rtol=1e-3, time=t, error=float(
+                    np.abs(szz - ref).max() / scale))
         row["match"] = match([d for d in row["dfcn"] if d["time"]], row["recipe"])
         rows.append(row)
     return rows
@@ -728,6 +744,18 @@ def write_report(res, path, figure):
         mt = r["match"]
         L.append(f"| {r['z']:g} | {fmt_e(mt['eps'])} | {fmt_r(mt['ratio'])} | "
                  f"{fmt_e(mt['err_base_at_t'])} / {fmt_e(mt['err_dfcn_at_t'])} |")
+    warm = [r for r in res["response"] if r.get("warm")]
+    if warm:
+        L += ["", "Warm (not a target; the explorer's depth slider): "
+              "`ResponseSolver(..., rtol=1e-3).evaluate(x, z)` on a fresh "
+              "solver that has answered z' = 1.05 z only (best of 7); mostly "
+              "exponentials, transforms and the error control run, plus any "
+              "wavenumbers z needs beyond those of z':", "",
+              "| z | warm time | error | recipe/warm time |", "|---|---|---|---|"]
+        for r in warm:
+            w = r["warm"]
+            L.append(f"| {r['z']:g} | {fmt_t(w['time'])} | {fmt_e(w['error'])} | "
+                     f"{fmt_r(r['recipe'][0]['time'] / w['time'])} |")
     rt = res.get("response_targets", {})
     if rt.get("speedup_at_recipe_err_z1"):
         L += ["", f"At the recipe's z = 1 error ({fmt_e(rt['recipe_err_z1'])}), recipe "

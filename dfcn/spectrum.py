@@ -104,12 +104,14 @@ near the isotropic point they differ by up to 1.3e-12 (horizontal star,
 Speed: the accurate path costs 1 - 2 times a batched LAPACK ``eigvals``,
 about the same as a Python loop of ``eigvals`` (which at ``q = 1e-8`` is
 wrong in the 8th digit of the slow pair and in the sign of its real part
-for ``p >~ 1e3``).  The fast path costs about 0.9 - 1.4 microseconds per
+for ``p >~ 1e3``).  The fast path costs about 0.6 - 1.4 microseconds per
 wavenumber: for the benchmark's 1e4 wavenumbers (horizontal ``p = 3``,
-vertical ``p = 2``) it is 13 - 15 times faster than the loop on a loaded
-2-core machine (see the report of the benchmark engineer for the measured
-ratios); most of it is the vectorised Horner evaluation in Newton's
-iteration on the finest level.
+vertical ``p = 2``) it is 14 - 17 times faster than the loop, for 1e5
+about 25 times (``benchmarks/out/report.md``); most of it is the
+vectorised Horner evaluation of the two Newton steps on the finest level,
+which are the floor of this scheme (every root needs two corrections to
+prove convergence), and the NumPy call overhead of ~1 us per operation
+on each block.
 
 Low-q theory (``low_q``)
 -------------------------
