@@ -548,13 +548,23 @@ class _Linear:
         return _assemble(P13, P13[0] + P13[1])
 
 
+def _resonance_gap(d):
+    """``1 - 2 d / sqrt 3`` to full relative accuracy, also at the
+    resonance ``d ~ sqrt(3)/2``: ``sqrt 3 - 2 d`` is the exact difference
+    ``fl(sqrt 3) - 2 d`` (Sterbenz) plus ``sqrt 3 - fl(sqrt 3)``."""
+    sq, err = _two_product(_SQRT3, _SQRT3)
+    rest = (3.0 - sq - err) / (2.0 * _SQRT3)     # sqrt 3 - fl(sqrt 3)
+    return ((_SQRT3 - 2.0 * d) + rest) / _SQRT3
+
+
 def _linear_closed(a, b, d):
     """``dP1/dz = 2G/sqrt 3 = -dP3/dz``, ``P2 = P1 + P3 = G`` (no fusion)."""
-    den = 1.0 - 2.0 * d / _SQRT3
-    if den == 0.0:
+    den = _resonance_gap(d)
+    if abs(den) <= 4 * _EPS:
         raise ValueError("depth must differ from sqrt(3)/2 in the linear "
                          "theory (fusion=False): at d = sqrt(3)/2 its slab "
-                         "problem has no solution (resonance)")
+                         "problem has no solution (resonance); got a depth "
+                         "within rounding of it")
     G = (a + b) / den
     msg = ""
     if d > _LINEAR_THRESHOLD and a + b > 0:
@@ -745,16 +755,18 @@ def _brent(f, xa, xb, *, xtol, rtol, maxiter):
     which cost more than the few evaluations of these ``F``.
     """
     xpre, xcur = xa, xb
-    fpre, fcur = f(xpre), f(xcur)
-    if fpre * fcur > 0.0:   # pragma: no cover - brackets are checked
-        raise ValueError("f(a) and f(b) must have different signs")
+    fpre, fcur = float(f(xpre)), float(f(xcur))
     if fpre == 0.0:
         return xpre
     if fcur == 0.0:
         return xcur
+    # Signs by comparison, as the C loop's signbit: the product of two tiny
+    # values underflows to -0.0 or 0.0 (then the bracket would be lost).
+    if (fpre < 0.0) == (fcur < 0.0):  # pragma: no cover - brackets checked
+        raise ValueError("f(a) and f(b) must have different signs")
     xblk = fblk = spre = scur = 0.0
     for _ in range(maxiter):
-        if fpre * fcur < 0.0:
+        if (fpre < 0.0) != (fcur < 0.0):
             xblk, fblk = xpre, fpre
             spre = scur = xcur - xpre
         if abs(fblk) < abs(fcur):
@@ -765,13 +777,21 @@ def _brent(f, xa, xb, *, xtol, rtol, maxiter):
         if fcur == 0.0 or abs(sbis) < delta:
             return xcur
         if abs(spre) > delta and abs(fcur) < abs(fpre):
+            # (A zero or non-finite denominator, where C's IEEE arithmetic
+            # makes stry inf or NaN and so bisects, bisects here too.)
+            stry = math.inf
             if xpre == xblk:                                # interpolate
-                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+                den = fcur - fpre
+                if den != 0.0:
+                    stry = -fcur * (xcur - xpre) / den
             else:                                           # extrapolate
                 dpre = (fpre - fcur) / (xpre - xcur)
                 dblk = (fblk - fcur) / (xblk - xcur)
-                stry = -fcur * (fblk * dblk - fpre * dpre) / (
-                    dblk * dpre * (fblk - fpre))
+                den = dblk * dpre * (fblk - fpre)
+                if den != 0.0 and math.isfinite(den):
+                    stry = -fcur * (fblk * dblk - fpre * dpre) / den
+            if not math.isfinite(stry):
+                stry = math.inf
             if 2.0 * abs(stry) < min(abs(spre), 3.0 * abs(sbis) - delta):
                 spre, scur = scur, stry                     # short step
             else:
@@ -781,7 +801,7 @@ def _brent(f, xa, xb, *, xtol, rtol, maxiter):
         xpre, fpre = xcur, fcur
         xcur += scur if abs(scur) > delta else (delta if sbis > 0.0
                                                 else -delta)
-        fcur = f(xcur)
+        fcur = float(f(xcur))
     raise RuntimeError(  # pragma: no cover
         f"root finding did not converge in {maxiter} steps; please report")
 
@@ -940,7 +960,7 @@ def _solve_tan(D):
         # data, so no fixed floor such as 1e-200 may cut it off), with an
         # absolute tolerance far below it.
         lo = ph_lo if ph_lo > 0.0 else (1e-200 if D.M == 0.0 else 5e-324)
-        den = 1.0 - 2.0 * D.d / _SQRT3
+        den = _resonance_gap(D.d)
         if D.M > 0.0 and den > 0.0 and (D.M + D.m) / den < 1e-150:
             # Tiny data: the fusion terms are ~G^2, and the linear theory's
             # G = (a + b)/(1 - 2 d/sqrt 3) is exact to a relative ~1e-150
@@ -1319,7 +1339,8 @@ def _closed_form(a, b, d):
         th = math.atan2(D.m * p.g, D.one_m + D.m * p.h)
     else:
         th = math.atan2(D.M * p.g, D.M * p.h - D.Mm1)
-    C = (beta - th) / kg
+    # (kg underflows to 0 only for subnormal data: no resolvable centre.)
+    C = (beta - th) / kg if kg != 0.0 else None
     msg = ""
     if D.M == 0.0:
         msg = ("no chains enter, d > sqrt(3)/2: the limit of positive "

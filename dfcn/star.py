@@ -125,6 +125,10 @@ class Star:
     def __setattr__(self, key, value):
         raise AttributeError("Star is immutable")
 
+    def __reduce__(self):
+        # pickle / copy rebuild it from its orientation (it is immutable)
+        return (Star, (self.name if self.symmetric else self.phi,))
+
     def __eq__(self, other):
         return isinstance(other, Star) and other.phi == self.phi
 

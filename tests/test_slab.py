@@ -741,3 +741,31 @@ def test_profile_densities_are_read_only():
     with pytest.raises(ValueError):
         again.P[:] = 1.0
     assert np.allclose(again.sigma_zz, prof.sigma_zz[0])
+
+
+@pytest.mark.parametrize("a, b, d, G", [
+    (0.0, 0.1, 1e-310, 0.1), (0.05, 0.05, 1e-310, 0.1),
+    (0.0, 1e-149, 1e-150, 1e-149), (1e-8, 1e-8, 1e-300, 2e-8)])
+def test_root_finder_survives_underflowing_products(a, b, d, G):
+    """Brent's sign test by comparison: with both F values tiny their
+    product underflows, and a product test would lose the bracket (it
+    returned G = sqrt 2 here)."""
+    prof = slab("horizontal", a, b, d)
+    assert prof.G == pytest.approx(G, rel=1e-12)
+    assert prof.P[1, 0] == a and prof.P[3, -1] == b
+    assert prof.P[3, 0] == pytest.approx(G - a, rel=1e-12)
+
+
+def test_tiny_data_at_the_resonance_depth():
+    """d = fl(sqrt 3 / 2): G = b / (1 - 2 d / sqrt 3) needs the gap to full
+    relative accuracy (mpmath: 1.72599528741873e-284)."""
+    d = math.sqrt(3.0) / 2
+    mp.mp.dps = 60
+    gap = 1 - 2 * mp.mpf(d) / mp.sqrt(3)
+    ref = float(mp.mpf(1e-300) / gap)
+    prof = slab("horizontal", 0.0, 1e-300, d)
+    assert prof.G == pytest.approx(ref, rel=1e-12)
+    assert prof.G == pytest.approx(1.72599528741873e-284, rel=1e-13)
+    # subnormal data: no crash (the centre C is not resolvable there)
+    tiny = slab("horizontal", 0.0, 5e-324, 1e-12)
+    assert np.all(np.isfinite(tiny.P)) and tiny.P[3, -1] == 5e-324

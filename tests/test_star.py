@@ -165,3 +165,22 @@ def test_non_numeric_P_names_P(bad):
     for f in (boltzmann, boltzmann_jacobian, lambda P: stress("vertical", P)):
         with pytest.raises(ValueError, match="^P must"):
             f(bad)
+
+
+def test_star_pickles_and_copies():
+    """Immutable, but picklable (multiprocessing, joblib) and copyable; so
+    are the results that hold one."""
+    import copy
+    import pickle
+    from dfcn import fixed_point, slab
+    for star in (Star("horizontal"), Star("vertical"), Star(-0.3)):
+        for clone in (pickle.loads(pickle.dumps(star)), copy.deepcopy(star)):
+            assert clone == star and clone.name == star.name
+            assert np.array_equal(clone.vz, star.vz)
+    fp = fixed_point("horizontal", 3.0)
+    fp2 = pickle.loads(pickle.dumps(fp))
+    assert np.array_equal(fp2.P, fp.P) and fp2.star == fp.star
+    prof = slab("horizontal", 3.0, 3.0, 10.0)
+    prof2 = pickle.loads(pickle.dumps(prof))
+    assert np.array_equal(prof2.P, prof.P)
+    assert prof2.error_estimate == prof.error_estimate
