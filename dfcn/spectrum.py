@@ -95,6 +95,14 @@ pair keeps ~1e-11 relative accuracy down to ``q = 1e-10`` (plain eig loses
 its sign there for ``p >~ 1e3``).  The worst case,
 ``p = 1 + 1e-6`` at ``q ~ 1e-3`` (a near-double root), is ~2e-12, the
 inherent conditioning: changing ``p`` by one ulp moves those roots by 6e-13.
+Closer to the isotropic point the four small roots form a near-quadruple
+cluster (within ``~1e-10 q`` of ``+-q`` at ``p = 1 + 1e-9``): there they come
+out to ~1e-6 relative (``p - 1 = 1e-9``; ~2e-7 at ``1e-8``, 4e-11 at
+``1e-7``), where Aberth's iteration stalls; plain eig is ~1e-2 off.
+For ``|q| >> 1`` the roots grow like ``q`` and those that stay ``O(1)``
+carry an absolute error ``~ eps q`` (relative 5e-7 at ``q = 1e10`` and
+2e-5 at ``1e12`` for a tilted vertical point): the accuracy above is for
+``|q| <= 1e3``, and ``decaying_modes`` refuses ``|q| > 1e15``.
 The fast path agrees with the accurate path to 1e-12 (typically 1e-14) on
 dense grids (``p`` from 0.5 to 1e3, rotated star, tilted fixed point);
 near the isotropic point they differ by up to 1.3e-12 (horizontal star,
@@ -585,8 +593,21 @@ def _roots(fp, q, *, need_vectors=False, polish=True):
                                                np.abs(w[rows]), 1.0))
         plain_rel = np.where(fixed, 0.0, scale).max(axis=1)
         # Keep a polished row unless it failed to converge (its noise is an
-        # honest estimate; the plain bound ignores the eigenvalue condition).
+        # honest estimate; the plain bound ignores the eigenvalue condition),
+        # or, if it stalled, unless its last correction is not smaller than
+        # the Newton correction of the plain roots themselves (near-double
+        # roots close to the isotropic point: plain eig is ~sqrt(eps) off
+        # there, the stalled Aberth iterate far closer).
         keep = (noise <= np.maximum(1e-8, plain_rel)) | zb
+        if not keep.all():
+            st = np.flatnonzero(~keep)
+            qq = np.broadcast_to(qb[st, None], wb[st].shape)
+            plain = w[rows[st]]
+            with np.errstate(all="ignore"):
+                det, denom, _, _ = _newton_step(df, qq, plain)
+                corr = np.abs(det / denom) / np.abs(plain)
+            corr = np.where(fixed[st] | ~np.isfinite(corr), 0.0, corr)
+            keep[st] = noise[st] < corr.max(axis=1)
         w = w.copy()
         w[rows[keep]] = wb[keep]
         polished[rows[keep]] = True
@@ -1245,7 +1266,7 @@ def decaying_modes(fp, q, *, polish=True):
     fp : FixedPoint
         The fixed point (any orientation, any point of the fixed set).
     q : array_like
-        Nonzero real wavenumbers (1-D or scalar).
+        Real wavenumbers, 1e-20 <= |q| <= 1e15 (1-D or scalar).
     polish : bool, default True
         ``True``: the accurate path (module Notes): batched eig of ``M(q)``,
         every root not resolved to full relative accuracy polished by
@@ -1286,6 +1307,13 @@ def decaying_modes(fp, q, *, polish=True):
     if np.any(q == 0):
         raise ValueError("q must be nonzero: at q = 0 two modes are neutral "
                          "(kappa = 0, force balance), so no mode set decays")
+    aq = np.abs(q)
+    if np.any(aq < _MODES_Q[0]) or np.any(aq > _MODES_Q[1]):
+        raise ValueError(
+            f"q must satisfy {_MODES_Q[0]:g} <= |q| <= {_MODES_Q[1]:g} for "
+            "the decaying modes (beyond, the real parts that decide which "
+            "modes decay are below the rounding of the roots); got |q| in "
+            f"[{aq.min():g}, {aq.max():g}]")
     m = len(fp.star.top)
     k = int(np.count_nonzero(fp.star.vz))
     if polish or not (k == 4 or q.size >= _LEAN_POLY_MIN):
@@ -1333,9 +1361,10 @@ def _decaying(w, q, m):
 
 
 _VEC_CLUSTER = 1e-3
+_MODES_Q = (1e-20, 1e15)   # |q| range of decaying_modes
 _VEC_GAP = 1e-4
 _LEAN_POLY_MIN = 512     # from this many q, sextics too use the polynomial
-_SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
+_SHIFT = 1.0 + 2.0 ** -50 * np.exp(0.628j)
 
 #: Right-hand side of the inverse iteration: generic (no symmetry of the
 #: star can make it orthogonal to a left eigenvector).
@@ -1365,9 +1394,9 @@ def _null_vectors(df, fp, q, kappa):
     high = np.flatnonzero(~low)
     if high.size:
         J, star = df.J, fp.star
-        # A shift off kappa by a relative 6e-14 in a generic direction: the
-        # vector moves by ~6e-14 |kappa| / gap (the accuracy of a plain
-        # eigensolver), and no symmetry can make a pivot exactly zero.
+        # A shift off kappa by a relative 9e-16 in a generic direction: the
+        # vector moves by ~9e-16 |kappa| / gap (the accuracy of a plain
+        # eigensolver), and no symmetry makes a pivot exactly zero.
         sigma = kap[high] * _SHIFT
         diag = ((-1j * qa[high, None, None]) * star.vx
                 - sigma[:, :, None] * star.vz)

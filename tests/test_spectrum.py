@@ -768,3 +768,26 @@ def test_lean_vectors_polynomial_path(star, p):
         assert np.allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-14)
         res = _residual(fp, q, lean.kappa[:, j], v)
         assert np.all(res < 1e-12 * (scale + np.abs(lean.kappa[:, j])))
+
+
+@pytest.mark.parametrize("star", ["horizontal", "vertical"])
+def test_stalled_polish_near_isotropic_point_is_kept(star):
+    """p = 1 + 1e-9, q = 1e-5: four roots within 1e-10 of +-q.  Aberth
+    stalls at a correction of ~1e-6 but is far closer than plain eig (3.6e-3
+    and 5.9e-3 off, which used to be returned); the stalled iterate is kept
+    when its correction is smaller than the plain roots' own."""
+    p = 1 + 1e-9
+    fp = fixed_point(star, p)
+    q = np.array([1e-5, 2e-5])
+    w = spectrum(star, p, q)
+    for i, ref in enumerate(mp_eigs(fp, q, p=p)):
+        assert _match_error(w[i], ref) < 1e-5, (star, q[i])
+
+
+def test_decaying_modes_q_range():
+    fp = fixed_point("horizontal", 3.0)
+    for q in ([1e-25], [1e16], [-1e20, 1.0]):
+        with pytest.raises(ValueError, match="q must satisfy"):
+            decaying_modes(fp, q)
+    dm = decaying_modes(fp, [1e-20, 1e15], polish=False)
+    assert np.all(np.isfinite(dm.kappa)) and np.all(dm.kappa.real < 0)
