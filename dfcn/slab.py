@@ -150,7 +150,7 @@ near ``G = 2`` and is ill-conditioned there (relative error up to
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from numbers import Integral
 from typing import Any, Callable, Mapping, NamedTuple, Optional
@@ -280,6 +280,24 @@ class SlabProfile:
     _evaluate: Callable = field(repr=False, compare=False, default=None)
     _estimate: Optional[Callable] = field(repr=False, compare=False,
                                           default=None)
+
+    def __eq__(self, other):
+        """Field by field, arrays by value (two separately computed
+        profiles compare equal when every number is the same)."""
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        for f in fields(self):
+            if not f.compare:
+                continue
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None     # mutable-looking array fields: not hashable
 
     @classmethod
     def _from_fields(cls, fields):

@@ -769,3 +769,13 @@ def test_tiny_data_at_the_resonance_depth():
     # subnormal data: no crash (the centre C is not resolvable there)
     tiny = slab("horizontal", 0.0, 5e-324, 1e-12)
     assert np.all(np.isfinite(tiny.P)) and tiny.P[3, -1] == 5e-324
+
+
+def test_profiles_compare_by_value():
+    a = slab("horizontal", 3.0, 3.0, 10.0)
+    b = slab("horizontal", 3.0, 3.0, 10.0)
+    assert a == b and not (a != b)
+    assert a != slab("horizontal", 3.0, 2.0, 10.0)
+    assert a != slab("horizontal", 3.0, 3.0, 10.0, z=np.linspace(0, 10, 7))
+    with pytest.raises(TypeError):
+        hash(a)
