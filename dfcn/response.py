@@ -37,10 +37,11 @@ The integral is the trapezoid rule on the full line with step ``h``. By
 Poisson summation its error is exactly the sum of periodic images
 ``sum_{k != 0} p(x + 2 pi k / h)``, so ``h`` is chosen from the extent of the
 response at depth ``z`` (peaks at ``x = c_j z`` of variance ``2 D_j z``, Eq.
-responselargez, the load width, a short-range margin) and from the ``x``
-range asked for. The steps form the ladder ``h = 2^-k`` so that grids nest
-and the spectral data are cached and shared between depths. The cut-off
-``q_max`` is taken where the rigorous envelope of the three stresses,
+responselargez, the load width, a short-range margin and, near ``p = 1``,
+the range ``D / c`` of a sign-changing slow tail, see ``_support``) and
+from the ``x`` range asked for. The steps form the ladder ``h = 2^-k`` so
+that grids nest and the spectral data are cached and shared between
+depths. The cut-off ``q_max`` is taken where the rigorous envelope of the three stresses,
 ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)`` (``w_sn`` the weights of
 Eq. stresstensor; the envelope of the ``P_n`` alone could be 3 times
 smaller), has a negligible tail: the trapezoid rule (doubled) on the grid
@@ -96,7 +97,7 @@ Findings on the paper (computed)
 * Horizontal star, ``P0 = P1 = g`` load: ``Q(0)`` is ``g P vz / (p sqrt(3)/2)``
   and ``F_z = F_injected (1 - p^-2)`` exactly: near the isotropic point
   the outgoing chains cancel almost all of the injected force (and the
-  response has tails of range ``~ D / c``, found by the a posteriori check).
+  response has tails of range ``~ D / c``, which the window covers).
 * The low-q constants (:func:`dfcn.spectrum.low_q`) agree with Eq. hab and
   Eq. vab, and ``c^2 = nu2``.
 
@@ -603,10 +604,17 @@ class ResponseSolver:
         """Estimated x-interval [lo, hi] outside which |p| < tol (relative)."""
         c, D = self.branches
         L = math.log(10.0 / tol)
-        # Gaussian peaks, the load width and an O(1) short-range margin; a
-        # longer range (near p = 1) is found by the a posteriori check.
+        # Gaussian peaks, the load width and an O(1) short-range margin.
         spread = (np.sqrt(4 * D.max() * z * L) + self.load.width * math.sqrt(L)
                   + L)
+        # Near p = 1 the low-q form (Eq. kab) holds only for |q| < ~c / D
+        # and the field has a sign-changing tail: a hump at |x| ~ D / c
+        # decaying like exp(-0.75 c |x| / D) (p = 1.003, 1.01).  With a
+        # window short of the hump, |p_h - p_2h| (the field half a period
+        # away) falls near the tail's zero and misses images up to 30x
+        # larger; from a window covering the hump the halvings are honest.
+        tail = D.max() / max(np.abs(c).max(), 1e-300)
+        spread = np.maximum(spread, tail)
         return c.min() * z - spread, c.max() * z + spread
 
     def _scale_guess(self, z, lo, hi):

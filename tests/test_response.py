@@ -434,6 +434,35 @@ def test_near_isotropic_p():
         4 / math.sqrt(3) / (1.001 ** 2 - 1.001 ** -2), rel=1e-6)
 
 
+# (sigma_zz, sigma_xx, sigma_xz) at x = 0.5 and max_x |sigma_zz| at that
+# depth: an independent reference, plain eig of M(q) per q and adaptive
+# scipy quad (epsrel 1e-11) of Eq. responseform; the solver at rtol = 1e-11
+# agrees to <= 8e-15 of the scale (the scale is its max on 24001 x in
+# [-300, 300] at rtol = 1e-9).
+_NEAR_ISOTROPIC = [
+    ("vertical", 1.003, V15, 1.0, 1e-5,
+     (0.009013427072283137, -0.0043343014057101335, 0.006921976024083548),
+     0.01821200565733145),
+    ("vertical", 1.003, V15, 0.1, 1e-6,
+     (-0.04876416745247967, 0.014570217508345409, -0.02228474897079515),
+     0.2570005503087094),
+    ("horizontal", 1.01, HH, 0.0, 3e-5,
+     (0.13390333790054007, 0.11101348103618497, 0.02778536628634024),
+     0.5014616263395706),
+]
+
+
+@pytest.mark.parametrize("star, p, load, z, rtol, ref, scale", _NEAR_ISOTROPIC)
+def test_near_isotropic_estimate_bounds_error(star, p, load, z, rtol, ref, scale):
+    """Near p = 1 the tail changes sign at |x| ~ 0.6 D / c and peaks near
+    D / c; a window short of it put |p_h - p_2h| at the tail's zero, and
+    the estimate was 22x, 11x and 4x below the true error of these cases
+    (3.9e-5, 2.8e-6, 4.9e-5).  The window now covers the tail."""
+    r = response(star, p, load, [0.5], [z], rtol=rtol)
+    err = np.abs(_stresses(r)[:, 0, 0] - np.array(ref)).max() / scale
+    assert err <= r.error_estimate[0] <= rtol
+
+
 @pytest.mark.parametrize("p", [1.001, 1.3, 3.0, 50.0])
 def test_horizontal_total_force_closed_form(p):
     """Q(0) lies in span{P vz, P vx}: matching P0 = P1 = g gives
