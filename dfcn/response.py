@@ -42,9 +42,9 @@ the range ``D / c`` of a sign-changing slow tail, see ``_support``) and
 from the ``x`` range asked for. The steps form the ladder ``h = 2^-k`` so
 that grids nest and the spectral data are cached and shared between
 depths. The cut-off ``q_max`` is taken where the rigorous envelope of the
-three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)`` (``w_sn`` the weights of
-Eq. stresstensor; the envelope of the ``P_n`` alone could be 3 times
-smaller), has a negligible tail: the trapezoid rule (doubled) on the grid
+three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)``
+(``w_sn`` the weights of Eq. stresstensor; the envelope of the ``P_n``
+alone could be 3 times smaller), has a negligible tail: the trapezoid rule (doubled) on the grid
 nodes, then on a few samples past the grid's end (nodes ``end + 2^i`` up to
 twice the end) and on the dyadic ``q = 2^e`` up to where the load's
 transform is ``1e-312`` of its peak. Every sample is an exact dyadic number,
