@@ -35,40 +35,39 @@ Quadrature
 ----------
 The integral is the trapezoid rule on the full line with step ``h``. By
 Poisson summation its error is exactly the sum of periodic images
-``sum_{k != 0} p(x + 2 pi k / h)``, so ``h`` is chosen from the extent of the
-response at depth ``z`` (peaks at ``x = c_j z`` of variance ``2 D_j z``, Eq.
-responselargez, the load width, a short-range margin and, near ``p = 1``,
-the range ``D / c`` of a sign-changing slow tail, see ``_support``) and
-from the ``x`` range asked for. The steps form the ladder ``h = 2^-k`` so
-that grids nest and the spectral data are cached and shared between
-depths. The cut-off ``q_max`` is taken where the rigorous envelope of the
-three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)``
-(``w_sn`` the weights of Eq. stresstensor; the envelope of the ``P_n``
-alone could be 3 times smaller), has a negligible tail: the trapezoid rule (doubled) on the grid
-nodes, then on a few samples past the grid's end (nodes ``end + 2^i`` up to
-twice the end) and on the dyadic ``q = 2^e`` up to where the load's
-transform is ``1e-312`` of its peak. Every sample is an exact dyadic number,
-so the samples and the grids share their eigen-solves. A cold evaluation
-usually needs ONE eigen call: the grid up to an a priori cut-off (a model
-envelope from the ``q = 0`` data, the load's Gaussian and the decay
-``exp(-z min(D q^2, r))``, ``r`` the large-q rate
-``min_n (1 + P_{n+2} + P_{n-2}) / vz_n`` of the slowest decaying mode)
-with its end samples and the dyadic samples, about 15 wavenumbers beyond
-the grid. Where that guess is short
-(intermediate depths, near-isotropic ``p``), the crossing is predicted from
-a Gaussian-in-``q^2`` model of the samples and the grid extended once more.
-Both choices are checked a posteriori: the field is also formed with step
-``2 h`` (every other node, no new eigen-solves), whose images lie at half
-the distance, and ``|p_h - p_2h|`` (an over-estimate of the images of
-``p_h``) plus the envelope tail is the reported error; if it exceeds the
-tolerance the step is halved. ``p_2h`` needs no second sum:
-``p_2h(x) = p_h(x) + p_h(x + pi / h)``, so ``p_h - p_2h`` is the same sum
-with coefficients ``-(-1)^j a_j``. For uniformly spaced ``x`` the sums are
-chirp-z (Bluestein) transforms, ``O((N + n_x) log)``, two real sums per
-complex transform, with the chirp phases reduced exactly
-(``scipy.signal.czt`` loses 1e-12 .. 1e-11 of ``sum |a|`` on grids of
-10^3 .. 10^4 nodes); otherwise direct sums. The scale ``max |sigma_zz|`` is
-probed on a whole period by one FFT.
+``sum_{k != 0} p(x + 2 pi k / h)``, so ``h`` is chosen from the extent of
+the response at depth ``z`` (peaks at ``x = c_j z`` of variance ``2 D_j z``,
+Eq. responselargez, the load width, a short-range margin and, near
+``p = 1``, the range ``D / c`` of a sign-changing slow tail, see
+``_support``) and from the ``x`` range asked for. The steps form the ladder
+``h = 2^-k`` so that grids nest and the spectral data are cached and shared
+between depths. The cut-off ``q_max`` is taken where the rigorous envelope
+of the three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)``
+(``w_sn`` the weights of Eq. stresstensor; the envelope of the ``P_n`` alone
+could be 3 times smaller), has a negligible tail: the trapezoid rule
+(doubled) on the grid nodes, then on a few samples past the grid's end
+(nodes ``end + 2^i`` up to twice the end) and on the dyadic ``q = 2^e`` up
+to where the load's transform is ``1e-312`` of its peak. Every sample is an
+exact dyadic number, so the samples and the grids share their eigen-solves.
+A cold evaluation usually needs ONE eigen call: the grid up to an a priori
+cut-off (a model envelope from the ``q = 0`` data, the load's Gaussian and
+the decay ``exp(-z min(D q^2, r))``, ``r`` the large-q rate
+``min_n (1 + P_{n+2} + P_{n-2}) / vz_n`` of the slowest decaying mode) with
+its end samples and the dyadic samples, about 15 wavenumbers beyond the
+grid. Where that guess is short (intermediate depths, near-isotropic ``p``),
+the crossing is predicted from a Gaussian-in-``q^2`` model of the samples
+and the grid extended once more. Both choices are checked a posteriori: the
+field is also formed with step ``2 h`` (every other node, no new
+eigen-solves), whose images lie at half the distance, and ``|p_h - p_2h|``
+(an over-estimate of the images of ``p_h``) plus the envelope tail is the
+reported error; if it exceeds the tolerance the step is halved. ``p_2h``
+needs no second sum: ``p_2h(x) = p_h(x) + p_h(x + pi / h)``, so
+``p_h - p_2h`` is the same sum with coefficients ``-(-1)^j a_j``. For
+uniformly spaced ``x`` the sums are chirp-z (Bluestein) transforms,
+``O((N + n_x) log)``, two real sums per complex transform, with the chirp
+phases reduced exactly (``scipy.signal.czt`` loses 1e-12 .. 1e-11 of
+``sum |a|`` on grids of 10^3 .. 10^4 nodes); otherwise direct sums. The
+scale ``max |sigma_zz|`` is probed on a whole period by one FFT.
 
 Findings on the paper (computed)
 --------------------------------
