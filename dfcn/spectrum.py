@@ -1364,7 +1364,7 @@ _VEC_CLUSTER = 1e-3
 _MODES_Q = (1e-20, 1e15)   # |q| range of decaying_modes
 _VEC_GAP = 1e-4
 _LEAN_POLY_MIN = 512     # from this many q, sextics too use the polynomial
-_SHIFT = 1.0 + 2.0 ** -50 * np.exp(0.628j)
+_SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 
 #: Right-hand side of the inverse iteration: generic (no symmetry of the
 #: star can make it orthogonal to a left eigenvector).
@@ -1377,11 +1377,15 @@ def _null_vectors(df, fp, q, kappa):
     Far below the fast scale (``|q| <= 1e-3 q_cluster``, where the slow
     pair is nearly degenerate) from the block form
     (:func:`_structured_vectors`, accurate for the slow cluster); the
-    others by one step of inverse iteration on the full pencil, ``(J - i q S -
-    kappa C) v = b`` (a batched LU solve: with ``kappa`` accurate to
-    rounding the solution is the null vector to ``~ eps ||J|| / gap``, the
-    accuracy of a plain eigensolver).  An exactly singular LU (a pivot
-    of exactly zero, not seen in practice) falls back to batched eig.
+    others by one step of inverse iteration on the full pencil,
+    ``(J - i q S - sigma C) v = b`` (a batched LU solve), with the shift
+    ``sigma`` moved off the accurate root ``kappa`` by a relative 6e-14 in a
+    generic direction: at a real root of a mirror-symmetric point the LU
+    would otherwise meet exactly zero pivots.  The vector is then accurate
+    to ``~ 6e-14 |kappa| / gap`` (``gap`` the distance to the nearest other
+    root; at most ~3e-10 in the tests, where the accurate path gives
+    1e-15): ample for the response at ``rtol >= 1e-8``.  An exactly
+    singular LU all the same falls back to batched eig.
     """
     qa = np.abs(q)
     # kappa(-q) = conj(kappa(q)): solve at |q|, conjugate back.
@@ -1394,9 +1398,10 @@ def _null_vectors(df, fp, q, kappa):
     high = np.flatnonzero(~low)
     if high.size:
         J, star = df.J, fp.star
-        # A shift off kappa by a relative 9e-16 in a generic direction: the
-        # vector moves by ~9e-16 |kappa| / gap (the accuracy of a plain
-        # eigensolver), and no symmetry makes a pivot exactly zero.
+        # A shift off kappa by a relative 6e-14 in a generic direction: the
+        # vector moves by ~6e-14 |kappa| / gap, and no symmetry makes a
+        # pivot exactly zero (with 9e-16 some still were: the fallback then
+        # costs an accurate eig).
         sigma = kap[high] * _SHIFT
         diag = ((-1j * qa[high, None, None]) * star.vx
                 - sigma[:, :, None] * star.vz)
