@@ -753,12 +753,26 @@ class ResponseSolver:
         noise = np.zeros(nz)
 
         def fail(i, nodes, sel=None):
+            a, b = lo[sel][i], hi[sel][i]
+            c, D = self.branches
+            tail = D.max() / max(np.abs(c).max(), 1e-300)
+            if a <= xlo and xhi <= b:
+                # The x asked for lie inside the response's own extent:
+                # the grid is set by that extent (near p = 1 its slow tail
+                # of range D / c) and by rtol, not by x.
+                raise ValueError(
+                    f"the response at depth z = {z[sel][i]:g} extends over "
+                    f"about [{a:.4g}, {b:.4g}] (slow-tail range D/c = "
+                    f"{tail:.3g}): at rtol = {self.rtol:g} an alias-free "
+                    "grid would need "
+                    f"{nodes:.3g} wavenumbers (limit {_MAX_NODES:.0e}); use a "
+                    "larger rtol (or p farther from 1)")
             raise ValueError(
                 f"x range [{xlo:g}, {xhi:g}] is too wide for depth z = "
                 f"{z[sel][i]:g}: an alias-free grid would need {nodes:.3g} "
                 f"wavenumbers (limit {_MAX_NODES:.0e}); ask for a narrower x "
                 "range (the response there is supported in about "
-                f"[{lo[sel][i]:.4g}, {hi[sel][i]:.4g}])")
+                f"[{a:.4g}, {b:.4g}])")
 
         for _ in range(_MAX_HALVINGS + 2):
             if todo.size == 0:
