@@ -252,8 +252,11 @@ class GaussianLoad:
         -------
         ndarray, shape (len(q), len(star.top))
         """
-        a = self.top_amplitudes(star)
-        q = np.asarray(q, dtype=float)
+        return self._transform(self.top_amplitudes(star),
+                               np.asarray(q, dtype=float))
+
+    def _transform(self, a, q):
+        """:meth:`transform` for amplitudes ``a`` already on ``star.top``."""
         w = self.width
         return (w * math.sqrt(math.pi) * np.exp(-(q * w) ** 2 / 4))[:, None] * a
 
@@ -289,8 +292,9 @@ class SlowBranches(NamedTuple):
 
 def _slow_branches(fp):
     """Per-branch ``c_j``, ``D_j`` from :func:`dfcn.spectrum.low_q` (exact
-    second-order perturbation theory), as peak slopes, descending."""
-    lq = _low_q(check_conditioning(fp))
+    second-order perturbation theory), as peak slopes, descending; ``fp``
+    passed :func:`check_conditioning`."""
+    lq = _low_q(fp)
     # low_q's "minus" branch exp(i q (x - c_minus z)) peaks at x = +c_minus z.
     return SlowBranches(c=np.array([lq.c_minus, -lq.c_plus]),
                         D=np.array([lq.D_minus, lq.D_plus]))
@@ -310,7 +314,8 @@ def slow_branches(star, p=None, *, anisotropy=None, tilt=None):
         For the symmetric stars ``c = (+c, -c)`` and ``D = (D, D)`` with
         Eq. hab (horizontal) and Eq. vab (vertical).
     """
-    return _slow_branches(_fixed(star, p, anisotropy, tilt, check=False))
+    return _slow_branches(check_conditioning(
+        _fixed(star, p, anisotropy, tilt, check=False)))
 
 
 def _fixed(star, p, anisotropy, tilt, *, check=True):
@@ -508,10 +513,7 @@ class ResponseSolver:
             raise ValueError(f"{err}: the fixed point has no decaying "
                              "response for this star (check p / tilt)") from None
         V = dm.vectors
-        w = self.load.width
-        # g_i(q) (GaussianLoad.transform) on the validated amplitudes.
-        g = (w * math.sqrt(math.pi) * np.exp(-(dm.q * w) ** 2 / 4))[:, None, None] \
-            * self.amplitudes[:, None]
+        g = self.load._transform(self.amplitudes, dm.q)[:, :, None]
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
 
     def _zero_mode(self):
@@ -540,8 +542,8 @@ class ResponseSolver:
                     f"expected {m - 2})")
             V = np.concatenate([null, op.lift[0] @ v[:, fast]], axis=1)
             kappa = np.concatenate([[0.0, 0.0], w[fast]]).astype(complex)
-        g0 = self.amplitudes * (self.load.width * math.sqrt(math.pi))
-        return kappa, V * _solve(V[self.top][None], g0[None, :, None])
+        g0 = self.load._transform(self.amplitudes, np.zeros(1))
+        return kappa, V * _solve(V[self.top][None], g0[:, :, None])
 
     def _fetch(self, q, keep):
         """kappa, B at the dyadic wavenumbers ``q``: reused from the grids
