@@ -936,11 +936,11 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     return z, d2, ok, rlast
 
 
-def _trusted(e, habs, z, d2, r=None):
+def _trusted(e, habs, z, d2, r):
     """Columns whose roots are the full set (Vieta's product), and
     of those, the ones whose rounding bound ``b = eps sum_j |e_j| |z|^j /
-    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root.  With ``r`` (the
-    last squared relative Newton corrections) also the columns where every
+    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root; and, from ``r``
+    (the last squared relative Newton corrections), the columns where every
     correction is within ``8 b``: Newton has reached the rounding level of
     the evaluation (seeds already accurate to rounding, whose corrections
     are noise and cannot shrink quadratically)."""
@@ -958,8 +958,6 @@ def _trusted(e, habs, z, d2, r=None):
         h *= h                                   # (eps sum |e_j| |z|^j)^2
         den = az * az * d2
         cond_ok = (h <= (_COND_MAX * _COND_MAX) * den).all(axis=0)
-        if r is None:
-            return good, good & cond_ok
         noise = (r * den <= 64.0 * h).all(axis=0)
     return good, good & cond_ok, noise
 
