@@ -12,6 +12,7 @@ from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.response import (GaussianLoad, ResponseSolver, asymptotic_response,
                            flamant, response, slow_branches)
 from dfcn.star import Star, boltzmann_jacobian
+from _mpjac import mp_jacobian
 
 HH = GaussianLoad.hhresponse()
 V0 = GaussianLoad.vertical_p0()
@@ -83,14 +84,7 @@ def _mp_reference_hh(p, x, z, dps=30):
         s3 = mp.sqrt(3) / 2
         vz = [s3, s3, 0, -s3, -s3, 0]
         vx = [-mp.mpf(1) / 2, mp.mpf(1) / 2, 1, mp.mpf(1) / 2, -mp.mpf(1) / 2, -1]
-        J = mp.zeros(6, 6)
-        for n in range(6):
-            a, b, c, d = (n + 1) % 6, (n - 1) % 6, (n + 2) % 6, (n - 2) % 6
-            J[n, n] += -1 - P[c] - P[d]
-            J[n, a] += 1 + P[b]
-            J[n, b] += 1 + P[a]
-            J[n, c] += -P[n]
-            J[n, d] += -P[n]
+        J = mp_jacobian(P)
         act, lat = [0, 1, 3, 4], [2, 5]
         w2 = mp.mpf("0.4")
 

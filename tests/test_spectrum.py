@@ -6,19 +6,22 @@ matrix of Eq. linearh, built from the exact fixed point with the horizontal
 rows eliminated in mpmath.
 """
 
+import importlib
+
 import mpmath as mp
 import numpy as np
 import pytest
 
 import dfcn
-import importlib
-spectrum_module = importlib.import_module("dfcn.spectrum")
 from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.linear import fourier_operator
 from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
                            _sort_rows, decaying_modes, low_q,
                            spectrum)
 from dfcn.star import Star
+from _mpjac import mp_jacobian
+
+spectrum_module = importlib.import_module("dfcn.spectrum")
 
 DPS = 40
 P_GRID = [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3]
@@ -53,14 +56,7 @@ def mp_eigs(fp, qs, p=None, vectors=False):
     """Eigenvalues (and right eigenvectors) of M(q) in mpmath."""
     with mp.workdps(DPS):
         P, vz, vx = _mp_fixed(fp, p)
-        J = mp.matrix(6, 6)
-        for n in range(6):
-            a, b, c, d = (n + 1) % 6, (n - 1) % 6, (n + 2) % 6, (n - 2) % 6
-            J[n, n] += -1 - P[c] - P[d]
-            J[n, a] += 1 + P[b]
-            J[n, b] += 1 + P[a]
-            J[n, c] -= P[n]
-            J[n, d] -= P[n]
+        J = mp_jacobian(P)
         act = [n for n in range(6) if vz[n] != 0]
         lat = [n for n in range(6) if vz[n] == 0]
         out = []
