@@ -1560,13 +1560,14 @@ def _bvp(base, zz):
         err = math.inf
         message = f"collocation did not converge: {res.message}"
 
-    sol = res.sol
     if zero:
         # No chains enter and the homotopy ends at P = 0: the exact zero
         # solution (the d -> 0 continuation; compare the closed form's).
         def sol(z):
             return np.zeros((nr,) + np.shape(z))
         message = "no chains enter: P = 0"
+    else:
+        sol = res.sol
     if zsym:
         perm = np.array(zm)
 

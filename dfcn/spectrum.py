@@ -442,7 +442,7 @@ def _newton_step(df, q, kappa):
     rhs = np.concatenate([d, np.broadcast_to(df.ecu, d.shape),
                           np.broadcast_to(df.ecf, G.shape)], axis=-1)
     Y = np.linalg.solve(G, rhs)
-    Yd, Yu, Yc = Y[..., :2], Y[..., 2:4], Y[..., 4:]
+    Yd, Yc = Y[..., :2], Y[..., 4:]
     bY = b @ Y                            # [b Yd | b Yu | b Yc]
     Z = a - bY[..., :2]
     dZ = -df.gam + df.wcf @ Yd - bY[..., 4:] @ Yd + bY[..., 2:4]
@@ -727,6 +727,15 @@ _BLOCK = 16384       # roots per block of the continuation (cache-sized)
 _DIRECT_MAX = 1500   # up to this many q, quartics (k = 4) are solved directly
 _OMEGA = complex(-0.5, 0.5 * 3 ** 0.5)   # cube root of unity
 _Q_FAST = 1e15       # larger |q| go to the accurate path (q^6 range)
+# decaying_modes: the |q| it accepts; from how many q sextics use the
+# polynomial; where its vectors come from the block form (|q| below this
+# fraction of the fast scale, or a root closer than _VEC_GAP (1 + |q|) to
+# another: the accurate path); the relative inverse-iteration shift.
+_MODES_Q = (1e-20, 1e15)
+_LEAN_POLY_MIN = 512
+_VEC_CLUSTER = 1e-3
+_VEC_GAP = 1e-4
+_SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 
 
 @lru_cache(maxsize=256)
@@ -1358,11 +1367,6 @@ def _decaying(w, q, m):
     return np.take_along_axis(w, order, axis=1), order
 
 
-_VEC_CLUSTER = 1e-3
-_MODES_Q = (1e-20, 1e15)   # |q| range of decaying_modes
-_VEC_GAP = 1e-4
-_LEAN_POLY_MIN = 512     # from this many q, sextics too use the polynomial
-_SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 
 #: Right-hand side of the inverse iteration: generic (no symmetry of the
 #: star can make it orthogonal to a left eigenvector).
