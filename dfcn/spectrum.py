@@ -66,16 +66,24 @@ scale. For mirror symmetric points the odd powers of ``s`` vanish, the monic
 in every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
 pair at full relative accuracy as ``q -> 0``. The sorted ``|q|`` are solved in
 levels: anchors (every 256th point) by the companion matrices and Newton; each
-finer level (stride / 16) from its nearer coarser point by ``kappa + kappa'
-dq`` (``kappa' = -f_q / f_kappa``) and two Newton steps, vectorised Horner on
-``(k, n)`` blocks of 16384 roots (so that the temporaries stay in cache;
-complex divisions as ``p conj(d) / |d|^2``). Short batches of quartics (the
-horizontal star, up to 1500 wavenumbers) skip the levels: Ferrari's formulas
-seed Newton directly, the slow pair from the low-q series where that is more
-accurate. A row is trusted only if Newton converged (correction at rounding
-level, or the quadratic estimate ``r_n^(3/2) / r_(n-1)`` of the remaining error
-below eps, or a residual within 8 times the rounding bound of its evaluation),
-the product of its roots is ``(-1)^k e_0`` (no root found twice) and the
+finer level (stride / 16) is seeded by the cubic Hermite interpolant of the
+roots and slopes (``kappa' = -f_q / f_kappa``) of the two coarser points
+around it, their rows matched by nearest prediction (where that is
+ambiguous, a first-order Taylor step from the nearer one), and polished by
+Newton, vectorised Horner on ``(k, n)`` blocks of 8192 roots (so that the
+temporaries stay in cache; complex divisions as ``p conj(d) / |d|^2``). The
+Hermite seeds are good to 1e-12 .. 1e-16 on the finest level, so that one
+Newton step usually both polishes and proves them: a step whose relative
+correction ``r^(1/2)`` is below ``(eps / (4 k (k - 1)))^(1/2)`` (1.4e-9 for
+``k = 6``) leaves an error below 1/8 of the root's rounding bound ``b``
+(Newton leaves ``C r``, ``C = |kappa f''/(2 f')| <= k (k - 1) b / (2 eps)``
+since ``|f''| <= k (k - 1) sum_j |e_j| |kappa|^(j - 2)``). Short batches of
+quartics (the horizontal star, up to 1500 wavenumbers) skip the levels:
+Ferrari's formulas seed Newton directly, the slow pair from the low-q series
+where that is more accurate. A row is trusted only if Newton converged (that
+one-step test, or the quadratic estimate ``r_n^(3/2) / r_(n-1)`` of the
+remaining error below eps, or a residual within 8 times the rounding bound of
+its evaluation), the product of its roots is ``(-1)^k e_0`` (no root found twice) and the
 rounding bound ``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of every
 root is below 3e-13; the others (collisions of two real roots, near-double
 roots, close pairs of large roots, where the polynomial is worse conditioned
@@ -723,7 +731,7 @@ _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
 _COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
-_BLOCK = 16384       # roots per block of the continuation (cache-sized)
+_BLOCK = 8192        # roots per block of the continuation (cache-sized)
 _DIRECT_MAX = 1500   # up to this many q, quartics (k = 4) are solved directly
 _OMEGA = complex(-0.5, 0.5 * 3 ** 0.5)   # cube root of unity
 _Q_FAST = 1e15       # larger |q| go to the accurate path (q^6 range)
@@ -871,21 +879,29 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     """Newton iteration on all ``k`` roots of every column of ``z``.
 
     A root has converged once its relative correction ``r = |w / z|^2``
-    is at rounding level (``4 eps``), or once the quadratic-convergence
+    is below ``eps / (4 k (k - 1))``, or once the quadratic-convergence
     estimate ``r_n^(3/2) / r_(n-1)`` of its remaining error is below
-    ``eps^2``; a column stops when all its roots have.  The first ``blind``
+    ``eps^2``; a column stops when all its roots have.  (The first test:
+    Newton leaves a relative error ``C r``, ``C = |z g''/(2 g')|``, and
+    ``|g''| <= k (k - 1) sum_j |e_j| |z|^(j-2)`` gives ``C <= k (k - 1)
+    b / (2 eps)`` with ``b`` the root's rounding bound of :func:`_trusted`:
+    what is left is below ``b / 8``, whatever the conditioning.)  The first ``blind``
     steps are taken by every column (no bookkeeping), at most ``extra``
     more by the others (a column still moving then is close to a multiple
     root, for the accurate path).  ``work``: optional buffers (three
-    complex, five real, shape (k, >= n)).  Returns the roots (``z`` is
-    overwritten), ``|g'|^2`` at them, a flag per column and the last
-    squared relative correction of every root.
+    complex, five real, shape (k, >= n)).  Returns an :class:`_Iterate`:
+    the roots (``z`` is overwritten), ``|g'|^2`` at them, a flag per
+    column, the last squared relative correction of every root and
+    ``|z|^2``.
     """
     n = z.shape[1]
     ok = np.zeros(n, dtype=bool)
-    d2 = np.zeros(z.shape)
-    rlast = np.full(z.shape, np.inf)
+    # |g'|^2, |z|^2 and r of the result: the work buffers themselves when
+    # every column finishes at once (the usual case), else copies.
+    d2 = z2 = rlast = None
     eps2 = _EPS * _EPS
+    k = z.shape[0]
+    r_small = _EPS / (4.0 * max(k * (k - 1), 1))
     ids, za, ea = np.arange(n), z, e
     conv = np.zeros(z.shape, dtype=bool)
     if work is None:
@@ -906,7 +922,7 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
             r /= _abs2(za, den, tmp)
             if it < blind - 1:
                 continue
-            conv |= r <= 16 * eps2
+            conv |= r <= r_small
             if have_prev:
                 np.multiply(r, r, out=tmp)
                 tmp *= r
@@ -918,15 +934,24 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
                 continue
             # Store every active column (the unfinished ones are
             # overwritten when they finish; NaN ones never do).
+            keep = ~done
+            if za is z and not keep.any():
+                d2, z2, rlast = dd, den, r
+                ok[:] = True
+                break
+            if d2 is None:
+                d2, z2 = np.zeros(z.shape), np.zeros(z.shape)
+                rlast = np.full(z.shape, np.inf)
             if za is z:
                 d2[:] = dd
+                z2[:] = den
                 rlast[:] = r
             else:
                 z[:, ids] = za
                 d2[:, ids] = dd
+                z2[:, ids] = den
                 rlast[:, ids] = r
             ok[ids[done]] = True
-            keep = ~done
             if not keep.any():
                 break
             if keep.sum() < 0.5 * keep.size:
@@ -938,25 +963,46 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
         else:
             # Columns still moving: their last iterate, |g'|^2 and
             # correction (for the rounding-level test of _trusted).
-            if za is not z:
-                z[:, ids] = za
-            d2[:, ids] = dd
-            rlast[:, ids] = r
-    return z, d2, ok, rlast
+            if d2 is None:
+                d2, z2, rlast = dd, den, r
+            else:
+                if za is not z:
+                    z[:, ids] = za
+                d2[:, ids] = dd
+                z2[:, ids] = den
+                rlast[:, ids] = r
+    return _Iterate(z, d2, ok, rlast, z2)
 
 
-def _trusted(e, habs, z, d2, r):
+class _Iterate(NamedTuple):
+    """Result of :func:`_newton` (arrays (k, n) but ``ok``)."""
+
+    z: np.ndarray           # the roots
+    d2: np.ndarray          # |g'|^2 at the last step
+    ok: np.ndarray          # (n,) converged columns
+    r: np.ndarray           # last squared relative corrections
+    z2: np.ndarray          # |z|^2
+
+
+def _trusted(e, habs, it):
     """Columns whose roots are the full set (Vieta's product), and
     of those, the ones whose rounding bound ``b = eps sum_j |e_j| |z|^j /
     (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root; and, from ``r``
     (the last squared relative Newton corrections), the columns where every
     correction is within ``8 b``: Newton has reached the rounding level of
     the evaluation (seeds already accurate to rounding, whose corrections
-    are noise and cannot shrink quadratically)."""
+    are noise and cannot shrink quadratically).  ``it``: the
+    :class:`_Iterate` of :func:`_newton`."""
+    z, d2, r = it.z, it.d2, it.r
     k = z.shape[0]
-    az = np.sqrt(z.real * z.real + z.imag * z.imag)
-    good = (np.abs(np.prod(z, axis=0) - (-1) ** k * e[0])
-            <= 1e-10 * np.abs(e[0]))
+    az = np.sqrt(it.z2)
+    prod = z[0].copy()
+    for j in range(1, k):
+        prod *= z[j]
+    prod -= (-1) ** k * e[0]
+    e0 = e[0]
+    good = (prod.real * prod.real + prod.imag * prod.imag
+            <= 1e-20 * (e0.real * e0.real + e0.imag * e0.imag))
     h = habs[k] * az
     for j in range(k - 1, 0, -1):
         h += habs[j]
@@ -965,7 +1011,7 @@ def _trusted(e, habs, z, d2, r):
     with np.errstate(over="ignore", invalid="ignore"):
         h *= _EPS
         h *= h                                   # (eps sum |e_j| |z|^j)^2
-        den = az * az * d2
+        den = it.z2 * d2
         cond_ok = (h <= (_COND_MAX * _COND_MAX) * den).all(axis=0)
         noise = (r * den <= 64.0 * h).all(axis=0)
     return good, good & cond_ok, noise
@@ -995,10 +1041,48 @@ def _anchors(e, habs):
         z = np.linalg.eigvals(comp.real).T.astype(complex)
     else:
         z = np.linalg.eigvals(comp).T
-    z, d2, ok, r = _newton(e, z, blind=0, extra=8)
-    good, trusted, noise = _trusted(e, habs, z, d2, r)
-    ok |= noise
-    return z, ok & good, ok & trusted
+    it = _newton(e, z, blind=0, extra=8)
+    good, trusted, noise = _trusted(e, habs, it)
+    ok = it.ok | noise
+    return it.z, ok & good, ok & trusted
+
+
+def _hermite(za, ma, zb, mb, h):
+    """Cubic Hermite coefficients ``(c0, c1, c2, c3)`` (4, k, m) of the roots
+    on parent intervals of widths ``h`` (m), in ``t = (q - q_a) / h``, from
+    the roots ``za, zb`` and slopes ``ma, mb`` (k, m) at both ends; and a
+    flag per interval: the rows of ``zb`` could be matched to those of
+    ``za`` (each ``za + ma h`` has one ``zb`` root 4 times nearer than any
+    other, and no two share it).
+    """
+    k = za.shape[0]
+    pred = za + ma * h
+    # Nearest and second-nearest zb of each prediction (a loop over the k
+    # candidates: NumPy's reductions over short axes are slow).
+    best = np.full(za.shape, np.inf)
+    second = np.full(za.shape, np.inf)
+    col = np.zeros(za.shape, dtype=np.intp)
+    diff = np.empty_like(pred)
+    d2, tmp = np.empty(za.shape), np.empty(za.shape)
+    for j in range(k):
+        np.subtract(pred, zb[j], out=diff)
+        _abs2(diff, d2, tmp)
+        col = np.where(d2 < best, j, col)
+        np.minimum(second, np.maximum(best, d2, out=tmp), out=second)
+        np.minimum(best, d2, out=best)
+    valid = (16.0 * best <= second).all(axis=0)
+    # ... and no zb taken twice.
+    valid &= np.bitwise_or.reduce(np.left_shift(1, col), axis=0) == (1 << k) - 1
+    zb = np.take_along_axis(zb, col, axis=0)
+    mb = np.take_along_axis(mb, col, axis=0) * h
+    ma = ma * h
+    dz = zb - za
+    coef = np.empty((4,) + za.shape, dtype=complex)
+    coef[0] = za
+    coef[1] = ma
+    coef[2] = 3.0 * dz - 2.0 * ma - mb
+    coef[3] = ma + mb - 2.0 * dz
+    return coef, valid
 
 
 def _continuation(fp, A, Aabs, qs):
@@ -1006,14 +1090,18 @@ def _continuation(fp, A, Aabs, qs):
     continuation; returns them and ``perm`` (scattered once by the caller).
 
     Level 0 (every ``stride``-th point and the last) comes from
-    :func:`_anchors`; level ``l`` (stride / 16 ** l) is seeded from its
-    nearer neighbour on level ``l - 1`` by ``kappa + kappa' dq`` (from the
-    other one if that one failed, or if the first try fails) and polished
-    by :func:`_newton`, in blocks of ``_BLOCK`` roots so that the
-    temporaries stay in cache.  Points that fail :func:`_trusted` are
-    recomputed at the end, all in one call of the accurate path
-    :func:`_roots`.  The points are stored level after level, so that every
-    level is a contiguous slice.
+    :func:`_anchors`; level ``l`` (stride / 16 ** l) is seeded by the cubic
+    Hermite interpolant (:func:`_hermite`) between its two neighbours on
+    the coarser levels, or where their roots cannot be matched (or one of
+    them failed) by ``kappa + kappa' dq`` from the nearer usable one, and
+    polished by :func:`_newton`, in blocks of whole parent intervals of
+    about ``_BLOCK`` roots so that the temporaries stay in cache.  A column
+    that fails is tried once more by the Taylor step (from the nearer
+    neighbour after a Hermite seed, else from the other one).  Points that
+    still fail :func:`_trusted` are recomputed at the end, by the companion
+    matrices and then the accurate path :func:`_roots`, all in one call
+    each.  The points are stored level after level, so that every level is
+    a contiguous slice.
     """
     k = A.shape[1] - 1
     n = qs.size
@@ -1042,55 +1130,90 @@ def _continuation(fp, A, Aabs, qs):
         return _roots(fp, qs).T, np.arange(n)
     cols = max(64, _BLOCK // k)
     work = _workspace(k, min(cols, int(np.max(np.diff(off)))))
+    anchored = np.zeros(n, dtype=bool)          # came from _anchors
+    anchored[sl] = True
     for lv in range(1, len(strides)):
         par_sl = slice(0, off[lv])
         e, de = _monic(A, Aabs, ql[par_sl], derivative=True)
         with np.errstate(all="ignore"):      # failed parents are not used
             dk[:, par_sl] = _root_slope(e, de, z[:, par_sl])
         ps = strides[lv - 1]
-        for start in range(off[lv], off[lv + 1], cols):
-            sl = slice(start, min(start + cols, off[lv + 1]))
+        # Parent intervals [j ps, min((j + 1) ps, n - 1)] (sorted indices).
+        ends = np.arange(0, n, ps)
+        ends = where[ends if ends[-1] == n - 1 else np.r_[ends, n - 1]]
+        coef, valid = _hermite(z[:, ends[:-1]], dk[:, ends[:-1]],
+                               z[:, ends[1:]], dk[:, ends[1:]],
+                               ql[ends[1:]] - ql[ends[:-1]])
+        valid &= usable[ends[:-1]] & usable[ends[1:]]
+        flat = coef.reshape(-1, coef.shape[2])
+        per = ps // strides[lv] - 1             # children of a full interval
+        step = per * max(1, cols // per)        # blocks of whole intervals
+        for start in range(off[lv], off[lv + 1], step):
+            sl = slice(start, min(start + step, off[lv + 1]))
             e, habs = _monic(A, Aabs, ql[sl])
             i = perm[sl]                                 # sorted indices
-            lo = i - i % ps
-            hi = np.minimum(lo + ps, n - 1)
-            lo, hi = where[lo], where[hi]
+            j = i // ps                                  # parent interval
+            lo, hi = ends[j], ends[j + 1]
             near_lo = ql[sl] - ql[lo] <= ql[hi] - ql[sl]
             first = (near_lo & usable[lo]) | ~usable[hi]
             par = np.where(first, lo, hi)
             alt = np.where(first, hi, lo)
-            seed = z[:, par] + dk[:, par] * (ql[sl] - ql[par])
-            zn, d2, ok, rl = _newton(e, seed, work=work)
-            good, trusted, noise = _trusted(e, habs, zn, d2, rl)
-            ok |= noise
-            z[:, sl] = zn
+            # Cubic Hermite seeds between the two parents (error ~ dq^4);
+            # first-order Taylor from the nearer one where the parents'
+            # roots could not be matched.
+            herm = valid[j]
+            t = (ql[sl] - ql[lo]) / (ql[hi] - ql[lo])
+            m = j.size // per
+            if j.size == m * per and j[-1] - j[0] + 1 == m:
+                # Whole intervals j[0] ... j[-1]: broadcast their
+                # coefficients over their children, no gather.
+                c = coef[:, :, j[0]:j[0] + m, None]
+                t = t.reshape(m, per)
+            else:
+                c = flat.take(j, axis=1).reshape(coef.shape[:2] + j.shape)
+            seed = c[3] * t
+            seed += c[2]
+            seed *= t
+            seed += c[1]
+            seed *= t
+            seed += c[0]
+            seed = seed.reshape(k, -1)
+            tay = np.flatnonzero(~herm)
+            if tay.size:
+                p = par[tay]
+                seed[:, tay] = z[:, p] + dk[:, p] * (ql[sl][tay] - ql[p])
+            it = _newton(e, seed, blind=1, extra=4, work=work)
+            good, trusted, noise = _trusted(e, habs, it)
+            ok = it.ok | noise
+            z[:, sl] = it.z
             usable[sl] = ok & good
             accept[sl] = ok & trusted
-            # Second try from the other neighbour (e.g. seeds on the wrong
-            # side of a collision of two real roots).
-            retry = np.flatnonzero(~usable[sl] & usable[alt])
+            # Second try: first-order Taylor from the nearer neighbour after
+            # a Hermite seed, else from the other one (e.g. seeds on the
+            # wrong side of a collision of two real roots).
+            src = np.where(herm, par, alt)
+            retry = np.flatnonzero(~usable[sl] & usable[src])
             if retry.size:
                 r = retry + start
-                a = alt[retry]
+                a = src[retry]
                 seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
-                zn, d2, ok, rl = _newton(e[:, retry], seed, work=work)
+                it = _newton(e[:, retry], seed, blind=1, extra=4, work=work)
                 good, trusted, noise = _trusted(e[:, retry], habs[:, retry],
-                                                zn, d2, rl)
-                ok |= noise
-                z[:, r] = zn
+                                                it)
+                ok = it.ok | noise
+                z[:, r] = it.z
                 usable[r] = ok & good
                 accept[r] = ok & trusted
-    redo = np.flatnonzero(~accept)
+    redo = np.flatnonzero(~accept & ~anchored)
     if redo.size:
         # Companion matrices first (near a collision of two roots the
         # continuation's seeds may converge too slowly); what still fails
         # takes the accurate path.
         e, habs = _monic(A, Aabs, ql[redo])
-        zr, _, trusted = _anchors(e, habs)
-        z[:, redo] = zr
-        redo = redo[~trusted]
-        if redo.size:
-            z[:, redo] = _roots(fp, ql[redo]).T
+        z[:, redo], _, accept[redo] = _anchors(e, habs)
+    redo = np.flatnonzero(~accept)
+    if redo.size:
+        z[:, redo] = _roots(fp, ql[redo]).T
     return z, perm
 
 
@@ -1169,9 +1292,10 @@ def _roots_direct(fp, df, A, Aabs, q):
                                 < 1e-3 * np.abs(df.lam0).min()):
         z = _seed_slow(df, q, z.T,
                        np.zeros((q.size, 4), dtype=bool))[0].T.copy()
-    z, d2, ok, r = _newton(e, z, blind=2, extra=4)
-    _, trusted, noise = _trusted(e, habs, z, d2, r)
-    redo = np.flatnonzero(~((ok | noise) & trusted))
+    it = _newton(e, z, blind=2, extra=4)
+    z = it.z
+    _, trusted, noise = _trusted(e, habs, it)
+    redo = np.flatnonzero(~((it.ok | noise) & trusted))
     if redo.size:
         z[:, redo] = _roots(fp, q[redo]).T
     if df.symmetric:
@@ -1187,8 +1311,8 @@ def _roots_fast(fp, q, key=None):
     The ``|q|`` are sorted; anchors (every ``_LEVEL0``-th, at least 16 of
     them) come from the companion matrices of the characteristic
     polynomial, Newton-polished; each finer level (stride / 16) is seeded by
-    the first-order Taylor step ``kappa + kappa' dq`` from its nearest
-    coarser point and polished by Newton on the polynomial.  Rows that do
+    Hermite interpolation between its coarser neighbours (see
+    :func:`_continuation`) and polished by Newton on the polynomial.  Rows that do
     not converge, whose roots fail Vieta's product (a root found twice), or
     whose rounding bound exceeds ``_COND_MAX`` (close pairs of large roots,
     near-double roots) are recomputed by the accurate path :func:`_roots`;

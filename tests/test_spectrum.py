@@ -27,6 +27,7 @@ DPS = 40
 P_GRID = [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3]
 Q_GRID = [1e-8, 1e-6, 1e-3, 0.1, 1.0, 10.0, 1e3]
 STARS = ["horizontal", "vertical", -0.3]
+_EPS = np.finfo(float).eps
 
 
 # --------------------------------------------------------------------------
@@ -729,17 +730,100 @@ def test_quartic_seeds_random_polynomials():
                                roots[3, :100].real + 0j])
     e = np.stack([np.poly(r)[::-1][:4] for r in roots.T], axis=1)
     z = spectrum_module._quartic(e)
-    z, d2, ok, r = spectrum_module._newton(e, z, blind=2, extra=6)
+    it = spectrum_module._newton(e, z, blind=2, extra=6)
     habs = np.abs(e)
     habs = np.concatenate([habs, np.ones((1, habs.shape[1]))])
-    _, _, noise = spectrum_module._trusted(e, habs, z, d2, r)
-    ok |= noise
+    _, _, noise = spectrum_module._trusted(e, habs, it)
+    z, ok = it.z, it.ok | noise
     assert ok.mean() > 0.99
     for j in np.flatnonzero(ok):
         dist = np.abs(z[:, j, None] - roots[None, :, j])
         # every root found, none twice
         assert np.array_equal(np.sort(dist.argmin(axis=0)), np.arange(4))
         assert dist.min(axis=0).max() < 1e-12 * np.abs(roots[:, j]).max()
+
+
+def _random_monic(rng, k, n, real_pairs=False):
+    roots = rng.normal(size=(k, n)) + 1j * rng.normal(size=(k, n))
+    if real_pairs:
+        roots[1] = roots[0].conj()
+        roots[2:] = roots[2:].real
+    e = np.stack([np.poly(r)[::-1][:k] for r in roots.T], axis=1)
+    return roots, e
+
+
+@pytest.mark.parametrize("k", [4, 6])
+def test_newton_one_step_acceptance(k):
+    """A root is accepted after a step whose relative correction is below
+    sqrt(eps / (4 k (k - 1))): what the step leaves is then below the
+    rounding bound b (C = |z g''/(2 g')| <= k (k - 1) b / (2 eps)).  Seeds
+    1e-10 off pass in one step, to rounding; seeds 1e-6 off do not."""
+    rng = np.random.default_rng(5)
+    roots, e = _random_monic(rng, k, 400)
+    habs = np.concatenate([np.abs(e), np.ones((1, e.shape[1]))])
+    for delta, passes in ((1e-10, True), (1e-6, False)):
+        seed = roots * (1 + delta * np.exp(2j * np.pi * rng.random(roots.shape)))
+        it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+        if not passes:
+            assert not it.ok.any()
+            continue
+        assert it.ok.mean() > 0.95
+        good, trusted, _ = spectrum_module._trusted(e, habs, it)
+        sel = it.ok & trusted
+        assert sel.mean() > 0.9
+        # rounding bound b of each root, as in _trusted
+        az = np.abs(it.z)
+        h = sum(habs[j] * az ** j for j in range(k + 1))
+        b = _EPS * h / (az * np.sqrt(it.d2))
+        err = np.abs(it.z - roots) / az
+        assert np.all(err[:, sel] <= np.maximum(4 * b[:, sel], 4 * _EPS))
+
+
+def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
+    """The cubic Hermite seeds between two parents whose rows are in
+    different orders: matched, accurate to O(h^4); an interval where two
+    roots at the far end are closer than the prediction error is refused."""
+    k, m = 4, 50
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(k, 1)) + 1j * rng.normal(size=(k, 1))
+    b = rng.normal(size=(k, 1)) + 1j * rng.normal(size=(k, 1))
+
+    def f(q):                          # roots and their slopes
+        return a * np.exp(b * q), a * b * np.exp(b * q)
+
+    qa = np.linspace(0.0, 1.0, m)
+    h = np.full(m, 0.02)
+    perm = rng.permuted(np.tile(np.arange(k)[:, None], (1, m)), axis=0)
+    za, ma = f(qa)
+    zb, mb = (np.take_along_axis(v, perm, axis=0) for v in f(qa + h))
+    zt = f(qa + 0.3 * h)[0]
+    coef, valid = spectrum_module._hermite(za, ma, zb, mb, h)
+    assert valid.all()
+    seed = np.polynomial.polynomial.polyval(0.3, coef)   # coef (4, k, m)
+    err = np.max(np.abs(seed - zt) / np.abs(zt))
+    assert err < 1e-6
+    # ... O(h^4): a tenth of the width, 1e-4 of the error
+    coef, _ = spectrum_module._hermite(za, ma, *(np.take_along_axis(
+        v, perm, axis=0) for v in f(qa + 0.1 * h)), 0.1 * h)
+    zt = f(qa + 0.03 * h)[0]
+    seed = np.polynomial.polynomial.polyval(0.3, coef)
+    assert np.max(np.abs(seed - zt) / np.abs(zt)) < 3e-4 * err
+    zb2 = zb.copy()
+    zb2[1] = zb2[0] + 1e-9 * np.abs(zb2[0])
+    _, valid = spectrum_module._hermite(za, ma, zb2, mb, h)
+    assert not valid.any()
+
+
+def test_fast_path_dense_through_root_collisions():
+    """Vertical p = 2: the slow pair splits into two real roots near
+    q = 1.95 and another pair meets near q = 1.38 and 2.8; a dense grid
+    through them (Hermite seeds, refused matches, retries, the fallbacks)
+    agrees with the accurate path."""
+    q = np.linspace(1.2, 3.2, 20001)
+    fast = spectrum("vertical", 2.0, q)
+    sub = slice(None, None, 37)
+    acc = _accurate(fixed_point("vertical", 2.0), q[sub])
+    assert np.max(_rel_rows(acc, fast[sub])) < 1e-11
 
 
 @pytest.mark.parametrize("star, p", [("horizontal", 3.0), ("horizontal", 1.001),
