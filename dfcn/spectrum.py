@@ -807,7 +807,10 @@ def _monic(A, Aabs, q, *, derivative=False):
     Ai = A.T * _IPOW                     # (k+1, 7): c_j = sum_a Ai q^a
     c = np.empty((k + 1, q.size), dtype=complex)
     c.real = np.ascontiguousarray(Ai.real) @ Q   # exact zeros keep the
-    c.imag = np.ascontiguousarray(Ai.imag) @ Q   # parity in s = i q
+    if Ai.imag.any():                            # parity in s = i q
+        c.imag = np.ascontiguousarray(Ai.imag) @ Q
+    else:                           # (mirror-symmetric: real coefficients)
+        c.imag = 0.0
     # 1 / c_k once per column: complex division costs several
     # multiplications (a rounding more than c_j / c_k, well inside the
     # rounding bound of the roots).
@@ -987,12 +990,12 @@ class _Iterate(NamedTuple):
 def _trusted(e, habs, it):
     """Columns whose roots are the full set (Vieta's product), and
     of those, the ones whose rounding bound ``b = eps sum_j |e_j| |z|^j /
-    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root; and, from ``r``
-    (the last squared relative Newton corrections), the columns where every
-    correction is within ``8 b``: Newton has reached the rounding level of
-    the evaluation (seeds already accurate to rounding, whose corrections
-    are noise and cannot shrink quadratically).  ``it``: the
-    :class:`_Iterate` of :func:`_newton`."""
+    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root; and the converged
+    columns: Newton's own flag, or, from ``r`` (the last squared relative
+    corrections), every correction within ``8 b``: Newton has reached the
+    rounding level of the evaluation (seeds already accurate to rounding,
+    whose corrections are noise and cannot shrink quadratically).  ``it``:
+    the :class:`_Iterate` of :func:`_newton`."""
     z, d2, r = it.z, it.d2, it.r
     k = z.shape[0]
     az = np.sqrt(it.z2)
@@ -1013,8 +1016,11 @@ def _trusted(e, habs, it):
         h *= h                                   # (eps sum |e_j| |z|^j)^2
         den = it.z2 * d2
         cond_ok = (h <= (_COND_MAX * _COND_MAX) * den).all(axis=0)
-        noise = (r * den <= 64.0 * h).all(axis=0)
-    return good, good & cond_ok, noise
+        conv = it.ok.copy()
+        bad = np.flatnonzero(~conv)
+        if bad.size:
+            conv[bad] = (r[:, bad] * den[:, bad] <= 64.0 * h[:, bad]).all(axis=0)
+    return good, good & cond_ok, conv
 
 
 def _root_slope(e, de, z):
@@ -1042,8 +1048,7 @@ def _anchors(e, habs):
     else:
         z = np.linalg.eigvals(comp).T
     it = _newton(e, z, blind=0, extra=8)
-    good, trusted, noise = _trusted(e, habs, it)
-    ok = it.ok | noise
+    good, trusted, ok = _trusted(e, habs, it)
     return it.z, ok & good, ok & trusted
 
 
@@ -1183,8 +1188,7 @@ def _continuation(fp, A, Aabs, qs):
                 p = par[tay]
                 seed[:, tay] = z[:, p] + dk[:, p] * (ql[sl][tay] - ql[p])
             it = _newton(e, seed, blind=1, extra=4, work=work)
-            good, trusted, noise = _trusted(e, habs, it)
-            ok = it.ok | noise
+            good, trusted, ok = _trusted(e, habs, it)
             z[:, sl] = it.z
             usable[sl] = ok & good
             accept[sl] = ok & trusted
@@ -1198,9 +1202,7 @@ def _continuation(fp, A, Aabs, qs):
                 a = src[retry]
                 seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
                 it = _newton(e[:, retry], seed, blind=1, extra=4, work=work)
-                good, trusted, noise = _trusted(e[:, retry], habs[:, retry],
-                                                it)
-                ok = it.ok | noise
+                good, trusted, ok = _trusted(e[:, retry], habs[:, retry], it)
                 z[:, r] = it.z
                 usable[r] = ok & good
                 accept[r] = ok & trusted
@@ -1294,8 +1296,8 @@ def _roots_direct(fp, df, A, Aabs, q):
                        np.zeros((q.size, 4), dtype=bool))[0].T.copy()
     it = _newton(e, z, blind=2, extra=4)
     z = it.z
-    _, trusted, noise = _trusted(e, habs, it)
-    redo = np.flatnonzero(~((it.ok | noise) & trusted))
+    _, trusted, ok = _trusted(e, habs, it)
+    redo = np.flatnonzero(~(ok & trusted))
     if redo.size:
         z[:, redo] = _roots(fp, q[redo]).T
     if df.symmetric:

@@ -733,8 +733,8 @@ def test_quartic_seeds_random_polynomials():
     it = spectrum_module._newton(e, z, blind=2, extra=6)
     habs = np.abs(e)
     habs = np.concatenate([habs, np.ones((1, habs.shape[1]))])
-    _, _, noise = spectrum_module._trusted(e, habs, it)
-    z, ok = it.z, it.ok | noise
+    _, _, ok = spectrum_module._trusted(e, habs, it)
+    z = it.z
     assert ok.mean() > 0.99
     for j in np.flatnonzero(ok):
         dist = np.abs(z[:, j, None] - roots[None, :, j])
