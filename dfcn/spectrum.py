@@ -85,20 +85,19 @@ one-step test, or the quadratic estimate ``r_n^(3/2) / r_(n-1)`` of the
 remaining error below eps, or a residual within 8 times the rounding bound of
 its evaluation), the product of its roots is ``(-1)^k e_0`` (no root found twice) and the
 rounding bound ``eps sum_j |terms_j| |kappa|^j / (|kappa| |f_kappa|)`` of every
-root is below 1e-12 (a first-order bound, in practice 10 - 25 times above
-the true error); the others (collisions of two real roots, near-double
-roots, close pairs of large roots, where the polynomial is worse conditioned
-than ``M``) go to the accurate path (all of them in one call at the end,
-after a retry by the companion matrices; a failed point is not used as a
-seed), as do ``q = 0`` and ``|q| > 1e15``; if more than half of the anchors
-fail, all rows do. Of 1e4 wavenumbers (``q`` in ``[0.01, 10]`` or ``[1e-8,
-1e3]``) fewer than 0.2% fall back for ``p <= 100`` (horizontal) and 0.8% for
-``p <= 10`` (vertical); the horizontal star at ``p = 1e3`` (nearly
-degenerate pairs of fast roots, relative separation ``~ 1/P``) sends 1 - 9%
-there, the vertical one at ``p >~ 30`` mostly or all, and then costs what the
-accurate path costs.  (With the bound at 3e-13 instead, the fast path's
-largest difference from the accurate path on these grids was 3e-13 instead
-of 8e-13, at 5% more time for the benchmark's grids.)
+root is below 3e-13 (a first-order bound: the largest true errors seen
+are 1.3 times it; at 1e-12 the fast path would be 1.3e-12 off mpmath for
+the vertical star at ``p = 12 .. 15``, ``q ~ 0.1 .. 0.3``, 5% faster); the
+others (collisions of two real roots, near-double roots, close pairs of
+large roots, where the polynomial is worse conditioned than ``M``) go to the
+accurate path (all of them in one call at the end, after a retry by the
+companion matrices; a failed point is not used as a seed), as do ``q = 0``
+and ``|q| > 1e15``; if more than half of the anchors fail, all rows do. Of
+1e4 wavenumbers (``q`` in ``[0.01, 10]`` or ``[1e-8, 1e3]``) fewer than 0.6%
+fall back for ``p <= 30`` (horizontal) and ``p <= 3`` (vertical); the
+horizontal star at ``p >~ 100`` (nearly degenerate pairs of fast roots,
+relative separation ``~ 1/P``) and the vertical one at ``p >~ 10`` mostly,
+or entirely, fall back, and then cost what the accurate path costs.
 
 Accuracy (tests, against 40-digit mpmath): relative error of every root
 below 1e-11 for ``p`` in ``[1 + 1e-6, 1e3]``, ``q`` in ``[1e-8, 1e3]``, all
@@ -734,7 +733,7 @@ _PERM_SIGN = np.round(np.linalg.det(np.eye(6)[_PERMS]))
 _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
-_COND_MAX = 1e-12    # largest accepted rounding bound (relative) of a root
+_COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
 _BLOCK = 8192        # roots per block of the continuation (cache-sized)
 _DIRECT_MAX = 1500   # up to this many q, quartics (k = 4) are solved directly
 _OMEGA = complex(-0.5, 0.5 * 3 ** 0.5)   # cube root of unity
@@ -1171,7 +1170,10 @@ def _continuation(fp, A, Aabs, qs):
             # first-order Taylor from the nearer one where the parents'
             # roots could not be matched.
             herm = valid[j]
-            t = (ql[sl] - ql[lo]) / (ql[hi] - ql[lo])
+            # (t = 0 between equal parents: repeated wavenumbers)
+            width = ql[hi] - ql[lo]
+            t = np.divide(ql[sl] - ql[lo], width, out=np.zeros(width.shape),
+                          where=width > 0)
             m = j.size // per
             if j.size == m * per and j[-1] - j[0] + 1 == m:
                 # Whole intervals j[0] ... j[-1]: broadcast their

@@ -814,6 +814,23 @@ def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
     assert not valid.any()
 
 
+def test_fast_path_rounding_bound_keeps_1e_12():
+    """The vertical star at p = 7 .. 16, q ~ 0.1 .. 0.3: polynomial roots
+    whose first-order rounding bound is 3e-13 .. 1e-12 can be 1.3e-12 off
+    (p = 14.941984...); the fast path sends them to the accurate path
+    (bound 3e-13)."""
+    q = np.linspace(-5.0, 5.0, 4097)
+    q = q[q != 0]
+    worst = 0.0
+    for p in np.r_[np.linspace(7.0, 16.0, 19), 7.596491149293396,
+                   12.443842185921614, 14.941984392446447]:
+        fast = spectrum("vertical", p, q)
+        acc = _accurate(fixed_point("vertical", p), np.abs(q))
+        acc[q < 0] = _sort_rows(np.conj(acc[q < 0]))
+        worst = max(worst, np.max(_rel_rows(acc, fast)))
+    assert worst < 6e-13
+
+
 def test_fast_path_dense_through_root_collisions():
     """Vertical p = 2: the slow pair splits into two real roots near
     q = 1.95 and another pair meets near q = 1.38 and 2.8; a dense grid
