@@ -1001,20 +1001,21 @@ def _trusted(e, habs, it):
     the :class:`_Iterate` of :func:`_newton`."""
     z, d2, r = it.z, it.d2, it.r
     k = z.shape[0]
-    az = np.sqrt(it.z2)
-    prod = z[0].copy()
-    for j in range(1, k):
-        prod *= z[j]
-    prod -= (-1) ** k * e[0]
-    e0 = e[0]
-    good = (prod.real * prod.real + prod.imag * prod.imag
-            <= 1e-20 * (e0.real * e0.real + e0.imag * e0.imag))
-    h = habs[k] * az
-    for j in range(k - 1, 0, -1):
-        h += habs[j]
-        h *= az
-    h += habs[0]
+    # (Non-finite iterates of columns that diverged just fail the tests.)
     with np.errstate(over="ignore", invalid="ignore"):
+        az = np.sqrt(it.z2)
+        prod = z[0].copy()
+        for j in range(1, k):
+            prod *= z[j]
+        prod -= (-1) ** k * e[0]
+        e0 = e[0]
+        good = (prod.real * prod.real + prod.imag * prod.imag
+                <= 1e-20 * (e0.real * e0.real + e0.imag * e0.imag))
+        h = habs[k] * az
+        for j in range(k - 1, 0, -1):
+            h += habs[j]
+            h *= az
+        h += habs[0]
         h *= _EPS
         h *= h                                   # (eps sum |e_j| |z|^j)^2
         den = it.z2 * d2
@@ -1149,9 +1150,10 @@ def _continuation(fp, A, Aabs, qs):
         # Parent intervals [j ps, min((j + 1) ps, n - 1)] (sorted indices).
         ends = np.arange(0, n, ps)
         ends = where[ends if ends[-1] == n - 1 else np.r_[ends, n - 1]]
-        coef, valid = _hermite(z[:, ends[:-1]], dk[:, ends[:-1]],
-                               z[:, ends[1:]], dk[:, ends[1:]],
-                               ql[ends[1:]] - ql[ends[:-1]])
+        with np.errstate(all="ignore"):      # failed parents are not used
+            coef, valid = _hermite(z[:, ends[:-1]], dk[:, ends[:-1]],
+                                   z[:, ends[1:]], dk[:, ends[1:]],
+                                   ql[ends[1:]] - ql[ends[:-1]])
         valid &= usable[ends[:-1]] & usable[ends[1:]]
         flat = coef.reshape(-1, coef.shape[2])
         per = ps // strides[lv] - 1             # children of a full interval
@@ -1182,17 +1184,18 @@ def _continuation(fp, A, Aabs, qs):
                 t = t.reshape(m, per)
             else:
                 c = flat.take(j, axis=1).reshape(coef.shape[:2] + j.shape)
-            seed = c[3] * t
-            seed += c[2]
-            seed *= t
-            seed += c[1]
-            seed *= t
-            seed += c[0]
-            seed = seed.reshape(k, -1)
-            tay = np.flatnonzero(~herm)
-            if tay.size:
-                p = par[tay]
-                seed[:, tay] = z[:, p] + dk[:, p] * (ql[sl][tay] - ql[p])
+            with np.errstate(all="ignore"):  # (non-finite: Newton fails it)
+                seed = c[3] * t
+                seed += c[2]
+                seed *= t
+                seed += c[1]
+                seed *= t
+                seed += c[0]
+                seed = seed.reshape(k, -1)
+                tay = np.flatnonzero(~herm)
+                if tay.size:
+                    p = par[tay]
+                    seed[:, tay] = z[:, p] + dk[:, p] * (ql[sl][tay] - ql[p])
             it = _newton(e, seed, blind=1, extra=4, work=work)
             good, trusted, ok = _trusted(e, habs, it)
             z[:, sl] = it.z
