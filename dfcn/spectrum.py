@@ -65,8 +65,10 @@ scale. For mirror symmetric points the odd powers of ``s`` vanish, the monic
 ``kappa`` coefficients are real, conjugate pairs stay exact through Newton, and
 in every case the parity of ``s`` keeps the real part ``-D q^2`` of the slow
 pair at full relative accuracy as ``q -> 0``. The sorted ``|q|`` are solved in
-levels: anchors (every 256th point) by the companion matrices and Newton; each
-finer level (stride / 16) is seeded by the cubic Hermite interpolant of the
+levels: anchors (every 256th point, or every 2^a-th where the grid is coarse,
+so that an anchor interval spans at most half of ``max(q, 1)``; all points
+for up to 128 wavenumbers) by the companion matrices and Newton; each
+finer level (stride / 16 at most) is seeded by the cubic Hermite interpolant of the
 roots and slopes (``kappa' = -f_q / f_kappa``) of the two coarser points
 around it, their rows matched by nearest prediction (where that is
 ambiguous, a first-order Taylor step from the nearer one), and polished by
@@ -186,6 +188,7 @@ Findings (computed, not quoted)
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
@@ -733,6 +736,8 @@ _PERM_SIGN = np.round(np.linalg.det(np.eye(6)[_PERMS]))
 _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
+_ANCHOR_ALL = 128    # up to this many q, every point is an anchor
+_SPAN = 0.5          # widest anchor interval, relative to max(q, 1)
 _COND_MAX = 3e-13    # largest accepted rounding bound (relative) of a root
 _BLOCK = 8192        # roots per block of the continuation (cache-sized)
 _DIRECT_MAX = 1500   # up to this many q, quartics (k = 4) are solved directly
@@ -1094,6 +1099,32 @@ def _hermite(za, ma, zb, mb, h):
     return coef, valid
 
 
+def _strides(qs):
+    """Strides of the continuation levels for the sorted ``qs > 0``.
+
+    Up to ``_ANCHOR_ALL`` points all are anchors.  Otherwise the anchors'
+    stride is the largest power of two up to ``_LEVEL0`` (and
+    ``n / 16``) whose intervals are narrow on the scale of the roots,
+    ``q_(i+s) - q_i <= _SPAN max(q_i, 1)`` (they grow like ``q`` above
+    ``q ~ 1`` and vary on an O(1) scale below); the finer levels divide it
+    by at most ``_LEVEL_RATIO`` each, the finest level by the most.
+    """
+    n = qs.size
+    if n <= _ANCHOR_ALL:
+        return [1]                  # all anchors (cheaper than few, far)
+    s = 1 << max(0, int(math.log2(max(1, min(_LEVEL0, n // 16)))))
+    while s > 1:
+        lo = qs[:-1:s]
+        hi = qs[np.minimum(np.arange(s, n - 1 + s, s), n - 1)]
+        if np.all(hi - lo <= _SPAN * np.maximum(lo, 1.0)):
+            break
+        s //= 2
+    a = s.bit_length() - 1                       # s = 2^a
+    levels = -(-a // (_LEVEL_RATIO.bit_length() - 1))   # ratios <= 16
+    return [1 << (a - (a * i) // levels) for i in range(levels + 1)] \
+        if levels else [1]
+
+
 def _continuation(fp, A, Aabs, qs):
     """Roots (k, n) at ``qs[perm]`` (``qs > 0`` sorted) by levels of
     continuation; returns them and ``perm`` (scattered once by the caller).
@@ -1114,9 +1145,7 @@ def _continuation(fp, A, Aabs, qs):
     """
     k = A.shape[1] - 1
     n = qs.size
-    strides = [max(1, min(_LEVEL0, n // 16))]
-    while strides[-1] > 1:
-        strides.append(max(1, strides[-1] // _LEVEL_RATIO))
+    strides = _strides(qs)
     lev = np.full(n, len(strides) - 1)
     for lv in range(len(strides) - 1, -1, -1):
         lev[::strides[lv]] = lv

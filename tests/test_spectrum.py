@@ -831,6 +831,34 @@ def test_fast_path_rounding_bound_keeps_1e_12():
     assert worst < 6e-13
 
 
+def test_continuation_strides():
+    """Anchors dense enough for the roots' scale, levels dividing each other
+    by at most 16; small batches are all anchors."""
+    for q in (np.geomspace(1e-3, 1e3, 10_000), np.linspace(0.01, 10, 3000),
+              np.geomspace(1e-3, 1e3, 129), np.logspace(-8, 3, 3000),
+              np.full(5000, 2.0), np.geomspace(1e-3, 1e3, 100)):
+        st = spectrum_module._strides(q)
+        assert st[-1] == 1
+        assert all(a % b == 0 and 1 < a // b <= 16 for a, b in zip(st, st[1:]))
+        s = st[0]
+        if q.size <= spectrum_module._ANCHOR_ALL:
+            assert st == [1]
+            continue
+        lo, hi = q[:-1:s], q[np.minimum(np.arange(s, q.size - 1 + s, s),
+                                         q.size - 1)]
+        assert np.all(hi - lo <= 0.5 * np.maximum(lo, 1.0))
+    assert spectrum_module._strides(np.geomspace(1e-3, 1e3, 10_000)) == \
+        [256, 16, 1]
+
+
+@pytest.mark.parametrize("n", [5, 100, 129, 1000, 3001])
+@pytest.mark.parametrize("star", STARS)
+def test_fast_path_any_batch_size(star, n):
+    q = np.geomspace(1e-3, 1e3, n)
+    fast = spectrum(star, 2.0, q)
+    assert np.max(_rel_rows(_accurate(fixed_point(star, 2.0), q), fast)) < 1e-12
+
+
 def test_fast_path_dense_through_root_collisions():
     """Vertical p = 2: the slow pair splits into two real roots near
     q = 1.95 and another pair meets near q = 1.38 and 2.8; a dense grid
