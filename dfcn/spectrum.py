@@ -74,12 +74,14 @@ around it, their rows matched by nearest prediction (where that is
 ambiguous, a first-order Taylor step from the nearer one), and polished by
 Newton, vectorised Horner on ``(k, n)`` blocks of 8192 roots (so that the
 temporaries stay in cache; complex divisions as ``p conj(d) / |d|^2``). The
-Hermite seeds are good to 1e-12 .. 1e-16 on the finest level, so that one
-Newton step usually both polishes and proves them: a step whose relative
+Hermite seeds are good to 1e-16 .. 1e-10 (median, per block of the
+benchmark's grids) on the finest level, so that one Newton step usually
+(86% of the columns) both polishes and proves them: a step whose relative
 correction ``r^(1/2)`` is below ``(eps / (4 k (k - 1)))^(1/2)`` (1.4e-9 for
 ``k = 6``) leaves an error below 1/8 of the root's rounding bound ``b``
 (Newton leaves ``C r``, ``C = |kappa f''/(2 f')| <= k (k - 1) b / (2 eps)``
-since ``|f''| <= k (k - 1) sum_j |e_j| |kappa|^(j - 2)``). Short batches of
+since ``|f''| <= k (k - 1) sum_j |e_j| |kappa|^(j - 2)``; tested against
+mpmath at the threshold itself). Short batches of
 quartics (the horizontal star, up to 1500 wavenumbers) skip the levels:
 Ferrari's formulas seed Newton directly, the slow pair from the low-q series
 where that is more accurate. A row is trusted only if Newton converged (that
@@ -889,21 +891,27 @@ def _divide(p, d, out, d2, tmp):
 def _newton(e, z, *, blind=2, extra=3, work=None):
     """Newton iteration on all ``k`` roots of every column of ``z``.
 
-    A root has converged once its relative correction ``r = |w / z|^2``
-    is below ``eps / (4 k (k - 1))``, or once the quadratic-convergence
-    estimate ``r_n^(3/2) / r_(n-1)`` of its remaining error is below
-    ``eps^2``; a column stops when all its roots have.  (The first test:
-    Newton leaves a relative error ``C r``, ``C = |z g''/(2 g')|``, and
-    ``|g''| <= k (k - 1) sum_j |e_j| |z|^(j-2)`` gives ``C <= k (k - 1)
-    b / (2 eps)`` with ``b`` the root's rounding bound of :func:`_trusted`:
-    what is left is below ``b / 8``, whatever the conditioning.)  The first ``blind``
-    steps are taken by every column (no bookkeeping), at most ``extra``
-    more by the others (a column still moving then is close to a multiple
-    root, for the accurate path).  ``work``: optional buffers (three
-    complex, five real, shape (k, >= n)).  Returns an :class:`_Iterate`:
-    the roots (``z`` is overwritten), ``|g'|^2`` at them, a flag per
-    column, the last squared relative correction of every root and
-    ``|z|^2``.
+    A root has converged once its squared relative correction
+    ``r = |w / z|^2`` is below ``eps / (4 k (k - 1))``, or once the
+    quadratic-convergence estimate ``r_n^(3/2) / r_(n-1)`` of its remaining
+    error is below ``eps``; a column stops when all its roots have.  (The
+    first test: Newton leaves a relative error ``C r``, ``C = |z g''/(2
+    g')|``, to leading order in ``C r^(1/2)``, and ``|g''| <= k (k - 1) sum_j
+    |e_j| |z|^(j-2)`` gives ``C <= k (k - 1) b / (2 eps)``, with ``b`` the
+    root's rounding bound of :func:`_trusted` (its ``habs_j >= |e_j|``):
+    what is left is below ``b / 8``; at an exact root the terms cancel and
+    it is ``b / 16``, as measured.  The leading order holds while ``b`` is
+    small: for the accepted ``b <= _COND_MAX``, ``C r^(1/2) < 1e-4``.)  The
+    first ``blind`` steps are taken by every column (no bookkeeping), at
+    most ``extra`` more by the others (a column still moving then is close
+    to a multiple root, for the accurate path).  ``work``: optional buffers
+    (three complex, five real, shape (k, >= n)).  Returns an
+    :class:`_Iterate`: the roots (``z`` is overwritten), ``|g'|^2`` at the
+    iterates before the last step, a flag per column, the last squared
+    relative correction of every root and ``|z|^2``; when every column
+    finishes at the same step, ``d2``, ``r`` and ``z2`` ARE the ``work``
+    buffers (no copies): the next call with the same ``work`` overwrites
+    them.
     """
     n = z.shape[1]
     ok = np.zeros(n, dtype=bool)
@@ -989,16 +997,18 @@ class _Iterate(NamedTuple):
     """Result of :func:`_newton` (arrays (k, n) but ``ok``)."""
 
     z: np.ndarray           # the roots
-    d2: np.ndarray          # |g'|^2 at the last step
+    d2: np.ndarray          # |g'|^2 at the iterate before the last step
     ok: np.ndarray          # (n,) converged columns
     r: np.ndarray           # last squared relative corrections
-    z2: np.ndarray          # |z|^2
+    z2: np.ndarray          # |z|^2 of the roots
 
 
 def _trusted(e, habs, it):
     """Columns whose roots are the full set (Vieta's product), and
-    of those, the ones whose rounding bound ``b = eps sum_j |e_j| |z|^j /
-    (|z| |g'(z)|)`` is below ``_COND_MAX`` for every root; and the converged
+    of those, the ones whose rounding bound ``b = eps sum_j habs_j |z|^j /
+    (|z| |g'(z)|)`` (``habs_j >= |e_j|`` the sums of the moduli of the terms
+    of ``e_j``, from :func:`_monic`) is below ``_COND_MAX`` for every root;
+    and the converged
     columns: Newton's own flag, or, from ``r`` (the last squared relative
     corrections), every correction within ``8 b``: Newton has reached the
     rounding level of the evaluation (seeds already accurate to rounding,
@@ -1238,7 +1248,8 @@ def _continuation(fp, A, Aabs, qs):
             if retry.size:
                 r = retry + start
                 a = src[retry]
-                seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
+                with np.errstate(all="ignore"):
+                    seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
                 it = _newton(e[:, retry], seed, blind=1, extra=4, work=work)
                 good, trusted, ok = _trusted(e[:, retry], habs[:, retry], it)
                 z[:, r] = it.z

@@ -779,6 +779,45 @@ def test_newton_one_step_acceptance(k):
         assert np.all(err[:, sel] <= np.maximum(4 * b[:, sel], 4 * _EPS))
 
 
+@pytest.mark.parametrize("k", [4, 6])
+def test_newton_one_step_threshold(k):
+    """At the threshold itself: seeds 0.99 of the largest accepted relative
+    correction off the exact roots (mpmath, of the rounded coefficients) are
+    all accepted after one step, and what the step leaves (the exact Newton
+    step, in mpmath) is below b / 8, the whole error below b; seeds 1.2 times
+    as far are refused."""
+    rng = np.random.default_rng(8)
+    _, e = _random_monic(rng, k, 30)
+    habs = np.concatenate([np.abs(e), np.ones((1, e.shape[1]))])
+    with mp.workdps(50):
+        exact = [mp.polyroots([1] + [mp.mpc(complex(c)) for c in e[::-1, j]],
+                              maxsteps=200, extraprec=200)
+                 for j in range(e.shape[1])]
+    roots = np.array([[complex(r) for r in col] for col in exact]).T
+    edge = np.sqrt(_EPS / (4 * k * (k - 1)))
+    phase = np.exp(2j * np.pi * rng.random(roots.shape))
+    far = spectrum_module._newton(e, roots * (1 + 1.2 * edge * phase),
+                                  blind=1, extra=0)
+    assert not far.ok.any()
+    seed = roots * (1 + 0.99 * edge * phase)
+    it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+    assert it.ok.all()
+    az = np.abs(it.z)
+    b = _EPS * sum(habs[j] * az ** j for j in range(k + 1)) / (
+        az * np.sqrt(it.d2))
+    with mp.workdps(50):
+        for j in range(e.shape[1]):
+            coef = [mp.mpc(complex(c)) for c in e[:, j]] + [mp.mpf(1)]
+            for i in range(k):
+                z0 = mp.mpc(seed[i, j])
+                g = mp.polyval(coef[::-1], z0)
+                dg = mp.polyval([c * n for n, c in enumerate(coef)][:0:-1], z0)
+                z1 = z0 - g / dg                      # the exact step
+                r = min(exact[j], key=lambda x: abs(x - z1))
+                assert abs(z1 - r) / abs(r) <= b[i, j] / 8
+                assert abs(mp.mpc(it.z[i, j]) - r) / abs(r) <= b[i, j]
+
+
 def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
     """The cubic Hermite seeds between two parents whose rows are in
     different orders: matched, accurate to O(h^4); an interval where two
@@ -812,6 +851,15 @@ def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
     zb2[1] = zb2[0] + 1e-9 * np.abs(zb2[0])
     _, valid = spectrum_module._hermite(za, ma, zb2, mb, h)
     assert not valid.any()
+    # Two predictions clearly nearest the same root (each 16 times nearer
+    # it than any other): refused by the permutation check.
+    za3 = np.array([[0.0], [1.0], [10.0], [20.0]]) + 0j
+    zb3 = np.array([[0.5], [100.0], [10.0], [20.0]]) + 0j
+    zero = np.zeros_like(za3)
+    _, valid = spectrum_module._hermite(za3, zero, zb3, zero, np.ones(1))
+    assert not valid.any()
+    _, valid = spectrum_module._hermite(za3, zero, za3[::-1], zero, np.ones(1))
+    assert valid.all()
 
 
 def test_fast_path_rounding_bound_keeps_1e_12():
@@ -859,13 +907,31 @@ def test_fast_path_any_batch_size(star, n):
     assert np.max(_rel_rows(_accurate(fixed_point(star, 2.0), q), fast)) < 1e-12
 
 
-def test_fast_path_dense_through_root_collisions():
+def test_fast_path_dense_through_root_collisions(monkeypatch):
     """Vertical p = 2: the slow pair splits into two real roots near
     q = 1.95 and another pair meets near q = 1.38 and 2.8; a dense grid
     through them (Hermite seeds, refused matches, retries, the fallbacks)
-    agrees with the accurate path."""
+    agrees with the accurate path.  The work is counted too (deterministic),
+    so that a broken seed, retry or companion-matrix retry, which would
+    only cost time, shows: about 1.2 Horner evaluations per wavenumber
+    (Taylor seeds only: ~2), 103 companion-matrix rows (79 anchors; 192
+    without the retry), 14 rows of the accurate path (23 without the
+    companion-matrix retry)."""
+    count = dict(horner=0, anchors=0, roots=0)
+    for name, key, size in (("_horner", "horner", lambda a: a[1].shape[1]),
+                            ("_anchors", "anchors", lambda a: a[0].shape[1]),
+                            ("_roots", "roots", lambda a: np.size(a[1]))):
+        def wrapped(*a, _f=getattr(spectrum_module, name), _k=key, _s=size,
+                    **kw):
+            count[_k] += _s(a)
+            return _f(*a, **kw)
+        monkeypatch.setattr(spectrum_module, name, wrapped)
     q = np.linspace(1.2, 3.2, 20001)
     fast = spectrum("vertical", 2.0, q)
+    monkeypatch.undo()
+    assert count["horner"] <= 1.4 * q.size
+    assert count["anchors"] <= 150
+    assert count["roots"] <= 20
     sub = slice(None, None, 37)
     acc = _accurate(fixed_point("vertical", 2.0), q[sub])
     assert np.max(_rel_rows(acc, fast[sub])) < 1e-11
