@@ -859,9 +859,16 @@ def _horner(e, z, p=None, d=None):
 
 
 def _workspace(k, n):
-    """Buffers for :func:`_newton`."""
-    return tuple(np.empty((k, n), dtype=t) for t in (complex,) * 3
+    """Buffers for :func:`_newton` (flat: see :func:`_views`)."""
+    return tuple(np.empty(k * n, dtype=t) for t in (complex,) * 3
                  + (float,) * 5)
+
+
+def _views(buffers, k, n):
+    """Contiguous ``(k, n)`` views of the first ``k n`` elements of flat
+    buffers (slices ``[:, :n]`` of 2-D ones would be strided, and NumPy's
+    loops over strided 2-D operands are 10 - 20% slower)."""
+    return tuple(b[:k * n].reshape(k, n) for b in buffers)
 
 
 def _abs2(x, out, tmp):
@@ -925,7 +932,7 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     conv = np.zeros(z.shape, dtype=bool)
     if work is None:
         work = _workspace(*z.shape)
-    p, d, w, r, prev, tmp, dd, den = (b[:, :n] for b in work)
+    p, d, w, r, prev, tmp, dd, den = _views(work, k, n)
     have_prev = False
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for it in range(blind + extra):
@@ -977,8 +984,8 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
                 ids, za, ea, r, conv = (ids[keep], za[:, keep], ea[:, keep],
                                         r[:, keep], conv[:, keep])
                 m = ids.size
-                p, d, w = (b[:, :m] for b in work[:3])
-                prev, tmp, dd, den = (b[:, :m] for b in work[4:])
+                p, d, w = _views(work[:3], k, m)
+                prev, tmp, dd, den = _views(work[4:], k, m)
         else:
             # Columns still moving: their last iterate, |g'|^2 and
             # correction (for the rounding-level test of _trusted).
