@@ -127,14 +127,16 @@ near the isotropic point they differ by up to 1.3e-12 (horizontal star,
 Speed: the accurate path costs 1 - 2 times a batched LAPACK ``eigvals``,
 about the same as a Python loop of ``eigvals`` (which at ``q = 1e-8`` is
 wrong in the 8th digit of the slow pair and in the sign of its real part
-for ``p >~ 1e3``).  The fast path costs about 0.6 - 1.4 microseconds per
+for ``p >~ 1e3``).  The fast path costs about 0.4 - 0.9 microseconds per
 wavenumber: for the benchmark's 1e4 wavenumbers (horizontal ``p = 3``,
-vertical ``p = 2``) it is 14 - 17 times faster than the loop, for 1e5
-about 25 times (``benchmarks/out/report.md``); most of it is the
-vectorised Horner evaluation of the two Newton steps on the finest level,
-which are the floor of this scheme (every root needs two corrections to
-prove convergence), and the NumPy call overhead of ~1 us per operation
-on each block.
+vertical ``p = 2``) it is 21 - 23 times faster than the loop, for 1e5
+36 - 39 times, for 100 about 3 times (``benchmarks/out/report.md``).  Of
+that time about 40% is the one Newton step per root on the finest level,
+which now only verifies (and rounds off) the Hermite seeds and is the floor
+of this scheme; the polynomial's coefficients at every ``q``, the seeds, the
+checks of :func:`_trusted`, the anchors and the fallbacks take 5 - 10% each,
+mostly NumPy's per-call overhead on blocks of 8192 roots and its allocation
+of their temporaries.
 
 Low-q theory (``low_q``)
 -------------------------
