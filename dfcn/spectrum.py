@@ -913,8 +913,9 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     small: for the accepted ``b <= _COND_MAX``, ``C r^(1/2) < 1e-4``.)  The
     first ``blind`` steps are taken by every column (no bookkeeping), at
     most ``extra`` more by the others (a column still moving then is close
-    to a multiple root, for the accurate path).  ``work``: optional buffers
-    (three complex, five real, shape (k, >= n)).  Returns an
+    to a multiple root, for the accurate path).  ``work``: optional flat
+    buffers (three complex, five real, ``>= k n`` elements, from
+    :func:`_workspace`).  Returns an
     :class:`_Iterate`: the roots (``z`` is overwritten), ``|g'|^2`` at the
     iterates before the last step, a flag per column, the last squared
     relative correction of every root and ``|z|^2``; when every column
@@ -1148,8 +1149,8 @@ def _continuation(fp, A, Aabs, qs):
     """Roots (k, n) at ``qs[perm]`` (``qs > 0`` sorted) by levels of
     continuation; returns them and ``perm`` (scattered once by the caller).
 
-    Level 0 (every ``stride``-th point and the last) comes from
-    :func:`_anchors`; level ``l`` (stride / 16 ** l) is seeded by the cubic
+    Level 0 (every ``stride``-th point and the last; the strides from
+    :func:`_strides`) comes from :func:`_anchors`; each finer level is seeded by the cubic
     Hermite interpolant (:func:`_hermite`) between its two neighbours on
     the coarser levels, or where their roots cannot be matched (or one of
     them failed) by ``kappa + kappa' dq`` from the nearer usable one, and
