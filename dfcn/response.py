@@ -478,7 +478,7 @@ class ResponseSolver:
                 "the slow branches of this fixed point grow with depth "
                 f"(D = {self.branches.D}); need the dominant chains pointing "
                 "down: p > 1, or tilt with |tilt| small enough")
-        self._w_sig = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
+        self._w_sig = star.stress_weights
         self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
         # Large-q decay rate of the slowest decaying mode: M(q) -> -i q vx/vz

@@ -350,17 +350,9 @@ def _scalar(name, value, *, low, high, low_open=False, allowed):
                        allowed=allowed)
 
 
-_STRESS_WEIGHTS = {}
-
-
 def _stress(star, P):
-    """:func:`dfcn.star.stress` of a ``(6, nz)`` float array, with the
-    weights ``(vz^2, vx^2, vx vz)`` of each star built once."""
-    w = _STRESS_WEIGHTS.get(star.phi)
-    if w is None:
-        w = _STRESS_WEIGHTS[star.phi] = np.stack(
-            [star.vz ** 2, star.vx ** 2, star.vx * star.vz])
-    out = w @ P
+    """:func:`dfcn.star.stress` of a ``(6, nz)`` float array (no checks)."""
+    out = star.stress_weights @ P
     return Stress(out[0], out[1], out[2])
 
 

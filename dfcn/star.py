@@ -66,10 +66,13 @@ class Star:
     symmetric : bool
         Whether the star is symmetric under ``x -> -x`` (horizontal and
         vertical orientations).
+    stress_weights : ndarray, shape (3, 6)
+        Rows ``vz^2, vx^2, vx vz``: the weights of Eq. stresstensor
+        (``sigma = stress_weights @ P``, see :func:`stress`).
     """
 
     __slots__ = ("phi", "name", "theta", "vz", "vx", "top", "bottom",
-                 "lateral", "symmetric", "mirror")
+                 "lateral", "symmetric", "mirror", "stress_weights")
 
     def __init__(self, orientation="horizontal"):
         if isinstance(orientation, Star):
@@ -101,13 +104,15 @@ class Star:
         vx = np.sin(theta)
         vz[np.abs(vz) < _TINY] = 0.0
         vx[np.abs(vx) < _TINY] = 0.0
-        for arr in (theta, vz, vx):
+        weights = np.stack([vz ** 2, vx ** 2, vx * vz])
+        for arr in (theta, vz, vx, weights):
             arr.flags.writeable = False
         object.__setattr__(self, "phi", float(phi))
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "theta", theta)
         object.__setattr__(self, "vz", vz)
         object.__setattr__(self, "vx", vx)
+        object.__setattr__(self, "stress_weights", weights)
         object.__setattr__(self, "top", tuple(int(i) for i in np.flatnonzero(vz > 0)))
         object.__setattr__(self, "bottom", tuple(int(i) for i in np.flatnonzero(vz < 0)))
         object.__setattr__(self, "lateral", tuple(int(i) for i in np.flatnonzero(vz == 0)))
@@ -274,6 +279,5 @@ def stress(star, P):
     """
     star = as_star(star)
     P = _densities(P)
-    w = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
-    out = np.tensordot(w, P, axes=(1, 0))
+    out = np.tensordot(star.stress_weights, P, axes=(1, 0))
     return Stress(out[0], out[1], out[2])
