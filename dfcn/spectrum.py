@@ -884,9 +884,10 @@ def _abs2(x, out, tmp):
 def _divide(p, d, out, d2, tmp):
     """``out = p / d`` as ``p conj(d) / |d|^2`` and ``d2 = |d|^2``.
 
-    NumPy's complex division (Smith's algorithm) costs about four complex
-    multiplications; this is within a few ulps of it for the moduli that
-    occur here (``|d|^2`` stays far from overflow for ``|q| <= _Q_FAST``;
+    ``|d|^2`` is needed anyway (the rounding bound of :func:`_trusted`):
+    with it, this costs what ``np.divide`` (Smith's algorithm) and a
+    separate ``|d|^2`` cost together, and is within a few ulps of it for the
+    moduli that occur here (``|d|^2`` stays far from overflow for ``|q| <= _Q_FAST``;
     non-finite results only flag a column as not converged).
     """
     _abs2(d, d2, tmp)
@@ -1076,7 +1077,14 @@ def _anchors(e, habs):
         z = np.linalg.eigvals(comp.real).T.astype(complex)
     else:
         z = np.linalg.eigvals(comp).T
-    it = _newton(e, z, blind=0, extra=8)
+    return _polished(e, habs, z, blind=0, extra=8)
+
+
+def _polished(e, habs, z, *, blind, extra, work=None):
+    """:func:`_newton` from ``z``, then the checks of :func:`_trusted`: the
+    roots, the columns usable as seeds (converged, no root found twice) and
+    those accepted (also within ``_COND_MAX``)."""
+    it = _newton(e, z, blind=blind, extra=extra, work=work)
     good, trusted, ok = _trusted(e, habs, it)
     return it.z, ok & good, ok & trusted
 
@@ -1190,6 +1198,12 @@ def _continuation(fp, A, Aabs, qs):
     work = _workspace(k, min(cols, int(np.max(np.diff(off)))))
     anchored = np.zeros(n, dtype=bool)          # came from _anchors
     anchored[sl] = True
+
+    def taylor(dst, src):
+        """First-order Taylor seeds at the points ``dst`` from ``src``."""
+        with np.errstate(all="ignore"):     # (non-finite: Newton fails it)
+            return z[:, src] + dk[:, src] * (ql[dst] - ql[src])
+
     for lv in range(1, len(strides)):
         par_sl = slice(0, off[lv])
         e, de = _monic(A, Aabs, ql[par_sl], derivative=True)
@@ -1241,15 +1255,11 @@ def _continuation(fp, A, Aabs, qs):
                 seed *= t
                 seed += c[0]
                 seed = seed.reshape(k, -1)
-                tay = np.flatnonzero(~herm)
-                if tay.size:
-                    p = par[tay]
-                    seed[:, tay] = z[:, p] + dk[:, p] * (ql[sl][tay] - ql[p])
-            it = _newton(e, seed, blind=1, extra=4, work=work)
-            good, trusted, ok = _trusted(e, habs, it)
-            z[:, sl] = it.z
-            usable[sl] = ok & good
-            accept[sl] = ok & trusted
+            tay = np.flatnonzero(~herm)
+            if tay.size:
+                seed[:, tay] = taylor(tay + start, par[tay])
+            z[:, sl], usable[sl], accept[sl] = _polished(
+                e, habs, seed, blind=1, extra=4, work=work)
             # Second try: first-order Taylor from the nearer neighbour after
             # a Hermite seed, else from the other one (e.g. seeds on the
             # wrong side of a collision of two real roots).
@@ -1257,14 +1267,9 @@ def _continuation(fp, A, Aabs, qs):
             retry = np.flatnonzero(~usable[sl] & usable[src])
             if retry.size:
                 r = retry + start
-                a = src[retry]
-                with np.errstate(all="ignore"):
-                    seed = z[:, a] + dk[:, a] * (ql[r] - ql[a])
-                it = _newton(e[:, retry], seed, blind=1, extra=4, work=work)
-                good, trusted, ok = _trusted(e[:, retry], habs[:, retry], it)
-                z[:, r] = it.z
-                usable[r] = ok & good
-                accept[r] = ok & trusted
+                z[:, r], usable[r], accept[r] = _polished(
+                    e[:, retry], habs[:, retry], taylor(r, src[retry]),
+                    blind=1, extra=4, work=work)
     redo = np.flatnonzero(~accept & ~anchored)
     if redo.size:
         # Companion matrices first (near a collision of two roots the
@@ -1353,10 +1358,8 @@ def _roots_direct(fp, df, A, Aabs, q):
                                 < 1e-3 * np.abs(df.lam0).min()):
         z = _seed_slow(df, q, z.T,
                        np.zeros((q.size, 4), dtype=bool))[0].T.copy()
-    it = _newton(e, z, blind=2, extra=4)
-    z = it.z
-    _, trusted, ok = _trusted(e, habs, it)
-    redo = np.flatnonzero(~(ok & trusted))
+    z, _, accept = _polished(e, habs, z, blind=2, extra=4)
+    redo = np.flatnonzero(~accept)
     if redo.size:
         z[:, redo] = _roots(fp, q[redo]).T
     if df.symmetric:
