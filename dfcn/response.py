@@ -478,6 +478,9 @@ class ResponseSolver:
                 "the slow branches of this fixed point grow with depth "
                 f"(D = {self.branches.D}); need the dominant chains pointing "
                 "down: p > 1, or tilt with |tilt| small enough")
+        c, D = self.branches
+        # Range D / c of the slow tail near p = 1 (see _support).
+        self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
         self._w_sig = star.stress_weights
         self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
@@ -575,7 +578,9 @@ class ResponseSolver:
                 self._env_kappa = np.concatenate(
                     [self._env_kappa, kappa[store]])[order]
                 self._env_B = np.concatenate([self._env_B, B[store]])[order]
-                self._env_absS = self._w_abs @ np.abs(self._env_B)
+                # (the stress moduli of the new samples only)
+                self._env_absS = np.concatenate(
+                    [self._env_absS, self._w_abs @ np.abs(B[store])])[order]
                 self._env_re = self._env_kappa.real.copy()
         return kappa, B
 
@@ -614,8 +619,7 @@ class ResponseSolver:
         # window short of the hump, |p_h - p_2h| (the field half a period
         # away) falls near the tail's zero and misses images up to 30x
         # larger; from a window covering the hump the halvings are honest.
-        tail = D.max() / max(np.abs(c).max(), 1e-300)
-        spread = np.maximum(spread, tail)
+        spread = np.maximum(spread, self._tail_range)
         return c.min() * z - spread, c.max() * z + spread
 
     def _scale_guess(self, z, lo, hi):
@@ -692,6 +696,7 @@ class ResponseSolver:
             per = max(1, _CHUNK // (3 * (n + qe.size) * self.top.size))
             T = np.empty((z.size, n + qe.size))
             E = np.empty((z.size, qe.size + 1))
+            qs = np.concatenate([np.arange(n) * h, qe])
             envs = []
             for s in range(0, z.size, per):
                 zz = z[s:s + per]
@@ -701,10 +706,7 @@ class ResponseSolver:
                             np.cumsum(env, axis=1).max(axis=2))
                 Ee = self._envelope(self._env_absS[i0:], self._env_re[i0:], zz)
                 Es = np.concatenate([env, Ee], axis=1).max(axis=2)
-                qs = np.concatenate([np.arange(n) * h, qe])
-                seg = (Es[:, 1:] + Es[:, :-1]) * np.diff(qs)        # 2 x trapezoid
-                T[s:s + per, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
-                T[s:s + per, -1] = 0.0
+                T[s:s + per] = _tails(Es, qs)
                 E[s:s + per] = Es[:, n - 1:]
             done = T[:, n - 1] <= thr
             if done.all():
@@ -756,8 +758,7 @@ class ResponseSolver:
 
         def fail(i, nodes, sel=None):
             a, b = lo[sel][i], hi[sel][i]
-            c, D = self.branches
-            tail = D.max() / max(np.abs(c).max(), 1e-300)
+            tail = self._tail_range
             if a <= xlo and xhi <= b:
                 # The x asked for lie inside the response's own extent:
                 # the grid is set by that extent (near p = 1 its slow tail
@@ -912,11 +913,18 @@ def _predict(q, E, thr):
     lsub = lE[:, :-1, None] + (lE[:, 1:] - lE[:, :-1])[:, :, None] * t
     Es = np.exp(np.concatenate([lsub.reshape(E.shape[0], -1), lE[:, -1:]], axis=1))
     Qs = np.sqrt(Q2)
-    seg = (Es[:, 1:] + Es[:, :-1]) * np.diff(Qs)
-    T = np.zeros_like(Es)
-    T[:, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
-    ok = T <= thr[:, None]
+    ok = _tails(Es, Qs) <= thr[:, None]
     return Qs[np.argmax(ok, axis=1)]
+
+
+def _tails(E, q):
+    """``(2/pi) int_(q_i)^(q_end) E dq`` at every node ``q_i`` (0 at the
+    last), by the trapezoid rule on the samples ``E`` (nz, len(q)): the
+    envelope tail (doubled) of :meth:`ResponseSolver._plan`."""
+    T = np.zeros_like(E)
+    seg = (E[:, 1:] + E[:, :-1]) * np.diff(q)          # 2 x trapezoid
+    T[:, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
+    return T
 
 
 def _is_uniform(x):
