@@ -1448,6 +1448,35 @@ class _System:
         return Jr * self.inv_vz[:, None, None]
 
 
+class _Collocated:
+    """``P(z)`` of a collocation solution: ``system.full`` of the spline
+    ``sol`` (``None``: the exact zero solution), on the half slab
+    ``z <= half`` mirrored by ``perm`` (``z -> d - z``) below it when the
+    data are z-symmetric (``half`` not ``None``).  A module-level class, so
+    that the profile pickles (a closure would not)."""
+
+    __slots__ = ("system", "sol", "depth", "half", "perm")
+
+    def __init__(self, system, sol, depth, half, perm):
+        self.system, self.sol, self.depth = system, sol, depth
+        self.half = half
+        self.perm = None if perm is None else np.array(perm)
+
+    def _full(self, z):
+        if self.sol is None:
+            return np.zeros((6,) + z.shape)
+        return self.system.full(self.sol(z))
+
+    def __call__(self, z):
+        z = np.asarray(z, dtype=float)
+        with np.errstate(all="ignore"):
+            if self.half is None:
+                return self._full(z)
+            lower = z > self.half
+            P = self._full(np.where(lower, self.depth - z, z))
+        return np.where(lower, P[self.perm], P)
+
+
 def _bvp(base, zz):
     star, d, tol = base["star"], base["depth"], base["tol"]
     top, bottom = base["top"], base["bottom"]
@@ -1553,30 +1582,10 @@ def _bvp(base, zz):
         message = f"collocation did not converge: {res.message}"
 
     if zero:
-        # No chains enter and the homotopy ends at P = 0: the exact zero
-        # solution (the d -> 0 continuation; compare the closed form's).
-        def sol(z):
-            return np.zeros((nr,) + np.shape(z))
         message = "no chains enter: P = 0"
-    else:
-        sol = res.sol
-    if zsym:
-        perm = np.array(zm)
-
-        def evaluate(z):
-            z = np.asarray(z, dtype=float)
-            with np.errstate(all="ignore"):
-                lower = z > length
-                P = sysm.full(sol(np.where(lower, d - z, z)))
-            return np.where(lower, P[perm], P)
-
-        mesh = np.concatenate([res.x, d - res.x])
-    else:
-        def evaluate(z):
-            with np.errstate(all="ignore"):
-                return sysm.full(sol(np.asarray(z, dtype=float)))
-
-        mesh = res.x
+    evaluate = _Collocated(sysm, None if zero else res.sol, d,
+                           0.5 * d if zsym else None, zm)
+    mesh = np.concatenate([res.x, d - res.x]) if zsym else res.x
     # Default grid: the adaptive mesh (clustered where the profile varies),
     # thinned to at most ~2000 nodes, plus 201 uniform points.
     mesh = mesh[::max(1, mesh.size // 2000)]

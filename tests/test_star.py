@@ -180,7 +180,15 @@ def test_star_pickles_and_copies():
     fp = fixed_point("horizontal", 3.0)
     fp2 = pickle.loads(pickle.dumps(fp))
     assert np.array_equal(fp2.P, fp.P) and fp2.star == fp.star
-    prof = slab("horizontal", 3.0, 3.0, 10.0)
-    prof2 = pickle.loads(pickle.dumps(prof))
-    assert np.array_equal(prof2.P, prof.P)
-    assert prof2.error_estimate == prof.error_estimate
+    # Closed form; collocation (z-symmetric data: the mirrored half slab;
+    # asymmetric data; no entering chains: the exact zero solution).
+    zs = np.array([0.0, 0.3, 0.45, 0.5])
+    for prof in (slab("horizontal", 3.0, 3.0, 10.0),
+                 slab("vertical", 4.0, 4.0, 2.0),
+                 slab("vertical", {0: 4.0, 1: 2.5, 5: 2.5}, 1.0, 2.0),
+                 slab("horizontal", 0.0, 0.0, 0.5, method="bvp")):
+        prof2 = pickle.loads(pickle.dumps(prof))
+        assert prof2 == prof
+        assert prof2.error_estimate == prof.error_estimate
+        assert np.array_equal(prof2(zs), prof(zs))
+        assert prof2.at(zs) == prof.at(zs)
