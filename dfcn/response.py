@@ -198,6 +198,11 @@ class GaussianLoad:
     def __setattr__(self, key, value):
         raise AttributeError("GaussianLoad is immutable")
 
+    def __reduce__(self):
+        # Rebuilt through __init__ (pickle's default restores the slots by
+        # setattr, which an immutable object refuses).
+        return GaussianLoad, (dict(self._amps), self.width)
+
     @property
     def amplitudes(self):
         """Read-only mapping {direction: amplitude}."""

@@ -823,3 +823,25 @@ def test_near_isotropic_budget_message_names_rtol():
     with pytest.raises(ValueError, match="narrower x range"):
         response("horizontal", 3.0, GaussianLoad.hhresponse(),
                  np.linspace(-1e9, 1e9, 11), 1.0)
+
+
+def test_load_response_and_solver_pickle():
+    """GaussianLoad is immutable yet pickles and copies (through its
+    constructor); so do the Response holding one and a ResponseSolver with
+    its caches (multiprocessing, joblib)."""
+    import copy
+    import pickle
+    load = GaussianLoad({0: 1.0, 1: 0.5}, 0.7)
+    for clone in (pickle.loads(pickle.dumps(load)), copy.deepcopy(load)):
+        assert clone == load and hash(clone) == hash(load)
+        with pytest.raises(AttributeError):
+            clone.width = 1.0
+    x = np.linspace(-4.0, 4.0, 33)
+    res = response("horizontal", 3.0, load, x, 1.0, rtol=1e-6)
+    res2 = pickle.loads(pickle.dumps(res))
+    assert np.array_equal(res2.sigma_zz, res.sigma_zz) and res2.load == load
+    solver = ResponseSolver("horizontal", 3.0, load, 1e-6)
+    solver.evaluate(x, 1.0)
+    clone = pickle.loads(pickle.dumps(solver))
+    assert np.array_equal(clone.evaluate(x, 2.0).sigma_zz,
+                          solver.evaluate(x, 2.0).sigma_zz)
