@@ -735,8 +735,7 @@ def _normalise(vec):
 # Fast path: the characteristic polynomial, continuation in q, Newton
 # --------------------------------------------------------------------------
 
-_PERMS = np.array(list(itertools.permutations(range(6))))
-_PERM_SIGN = np.round(np.linalg.det(np.eye(6)[_PERMS]))
+
 _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
@@ -758,6 +757,61 @@ _VEC_GAP = 1e-4
 _SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 
 
+def _laplace_plan(n=6):
+    """Steps of the row-by-row Laplace expansion of an ``n x n``
+    determinant (see :func:`_det_terms`): for each row ``i``, the
+    transitions from the sets of ``i`` used columns to those of ``i + 1``,
+    as ``(src, sign, col)``: the source set (its index in the previous
+    step's list), ``(-1)^(number of its columns > col)`` (the inversions
+    the new entry adds) and the new column, grouped by destination set
+    (``i + 1`` transitions each, destinations in the order of
+    ``itertools.combinations``)."""
+    sets = [()]
+    plan = []
+    for i in range(n):
+        index = {S: t for t, S in enumerate(sets)}
+        sets = list(itertools.combinations(range(n), i + 1))
+        src, sign, col = [], [], []
+        for D in sets:
+            for j in D:
+                S = tuple(k for k in D if k != j)
+                src.append(index[S])
+                sign.append(-1.0 if sum(k > j for k in S) % 2 else 1.0)
+                col.append(j)
+        plan.append((np.array(src), np.array(sign), np.array(col)))
+    return tuple(plan)
+
+
+_LAPLACE = _laplace_plan()
+
+
+def _det_terms(B0, Bs, Bk):
+    """``det(B0 + s Bs + kappa Bk)`` (6 x 6) as coefficients ``[a, b]`` of
+    ``s^a kappa^b`` (7, 7), and the sums of the moduli of its 720
+    permutation terms (each a product of six linear polynomials), stacked
+    (2, 7, 7).
+
+    Every coefficient is a plain sum of products (no cancellation against
+    the O(1) blocks where force balance and the small moments make a
+    coefficient small): the expansion goes row by row, and the partial
+    products of the permutations that have used the same set of columns
+    are summed before the next row multiplies them (192 products of
+    polynomials, instead of 720 times 6).  The sums are regrouped, not
+    changed: the rounding stays ``~ 6 eps`` of the moduli row.
+    """
+    V = np.zeros((2, 1, 7, 7))           # (signed, moduli), sets, s, kappa
+    V[:, 0, 0, 0] = 1.0
+    for i, (src, sign, col) in enumerate(_LAPLACE):
+        c = np.stack([B[i, col] for B in (B0, Bs, Bk)])          # (3, T)
+        c = np.stack([c * sign, np.abs(c)], axis=1)[..., None, None]
+        W = V[:, src]
+        new = W * c[0]
+        new[:, :, 1:, :] += W[:, :, :-1, :] * c[1]
+        new[:, :, :, 1:] += W[:, :, :, :-1] * c[2]
+        V = new.reshape(2, -1, i + 1, 7, 7).sum(axis=2)
+    return V[:, 0]
+
+
 @lru_cache(maxsize=256)
 def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
     """Coefficients ``A[a, b]`` of ``f = sum A[a, b] s^a kappa^b``,
@@ -776,26 +830,11 @@ def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
     Bs, Bk = -(L * vx) @ R, -(L * vz) @ R
     Bs[:2, :2] = -((W * (dP * vx)) @ V)
     Bk[:2, :2] = -((W * (dP * vz)) @ V)
-    # det B by its 720 permutation terms, each a product of six linear
-    # polynomials: every coefficient is a plain sum of products (no
-    # cancellation against the O(1) blocks where force balance and the
-    # small moments make a coefficient small).  Row 1 carries |terms|.
-    res = np.zeros((2, _PERMS.shape[0], 7, 7))
-    res[0, :, 0, 0] = _PERM_SIGN
-    res[1, :, 0, 0] = 1.0
-    for i in range(6):
-        col = _PERMS[:, i]
-        c = np.stack([B[i, col] for B in (B0, Bs, Bk)])[:, None, :, None,
-                                                        None]
-        c = np.concatenate([c, np.abs(c)], axis=1)
-        new = res * c[0]
-        new[:, :, 1:, :] += res[:, :, :-1, :] * c[1]
-        new[:, :, :, 1:] += res[:, :, :, :-1] * c[2]
-        res = new
+    res = _det_terms(B0, Bs, Bk)
     norm = np.linalg.det(L) * np.linalg.det(R)
     kdeg = int(np.count_nonzero(vz))
-    A = res[0].sum(axis=0)[:, :kdeg + 1] / norm
-    Aabs = res[1].sum(axis=0)[:, :kdeg + 1] / abs(norm)
+    A = res[0, :, :kdeg + 1] / norm
+    Aabs = res[1, :, :kdeg + 1] / abs(norm)
     A[np.add.outer(np.arange(7), np.arange(kdeg + 1)) > 6] = 0.0
     if symmetric:
         A[1::2] = 0.0        # f(kappa, -q) = f(kappa, q): even in s

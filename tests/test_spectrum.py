@@ -982,3 +982,46 @@ def test_decaying_modes_q_range():
             decaying_modes(fp, q)
     dm = decaying_modes(fp, [1e-20, 1e15], polish=False)
     assert np.all(np.isfinite(dm.kappa)) and np.all(dm.kappa.real < 0)
+
+
+def test_det_terms_is_the_permutation_expansion():
+    """The shared-column Laplace expansion of ``det(B0 + s Bs + kappa Bk)``
+    gives the 720-term permutation sum coefficient by coefficient (signed
+    and moduli), evaluated exactly in rational arithmetic; its value is the
+    determinant at sample points."""
+    import itertools
+    from fractions import Fraction
+    spectrum_mod = importlib.import_module("dfcn.spectrum")
+    rng = np.random.default_rng(7)
+    # Small integers over 8: every product and sum of the rational
+    # reference is exact, and so are the doubles up to the last grouping.
+    B0, Bs, Bk = rng.integers(-9, 10, size=(3, 6, 6)) / 8.0
+    B0[:2] = B0[:, :2] = 0.0                 # the force-balance zeros
+    got = spectrum_mod._det_terms(B0, Bs, Bk)
+    ref = np.zeros((2, 7, 7), dtype=object)
+    ref[...] = Fraction(0)
+    for perm in itertools.permutations(range(6)):
+        inv = sum(perm[a] > perm[b] for a in range(6) for b in range(a + 1, 6))
+        terms = {(0, 0): Fraction(-1 if inv % 2 else 1)}
+        mods = {(0, 0): Fraction(1)}
+        for i, j in enumerate(perm):
+            c = [Fraction(float(B[i, j])) for B in (B0, Bs, Bk)]
+            for poly, cc in ((terms, c), (mods, [abs(v) for v in c])):
+                new = {}
+                for (a, b), v in poly.items():
+                    for (da, db), w in zip(((0, 0), (1, 0), (0, 1)), cc):
+                        if w:
+                            key = (a + da, b + db)
+                            new[key] = new.get(key, Fraction(0)) + v * w
+                poly.clear()
+                poly.update(new)
+        for row, poly in enumerate((terms, mods)):
+            for (a, b), v in poly.items():
+                ref[row, a, b] += v
+    ref = ref.astype(float)
+    assert np.array_equal(got, ref)
+    for s, kappa in ((0.3, -0.7), (-1.9, 2.2)):
+        val = sum(got[0, a, b] * s ** a * kappa ** b
+                  for a in range(7) for b in range(7))
+        det = np.linalg.det(B0 + s * Bs + kappa * Bk)
+        assert abs(val - det) <= 1e-13 * max(1.0, abs(det))
