@@ -419,13 +419,17 @@ def _load():
     return api('GaussianLoad')({0: 1.0, 1: 1.0}, refs.RESPONSE_WIDTH)
 
 
-def _clear_response_caches():
-    """Empty any cache the response module keeps, so timings are cold."""
-    mod = sys.modules.get("dfcn.response")
-    for obj in vars(mod).values() if mod else ():
-        clear = getattr(obj, "cache_clear", None)
-        if callable(clear):
-            clear()
+def _clear_response_caches(modules=("dfcn.response",)):
+    """Empty every cache the given modules keep, so timings are cold (the
+    default: the response's own; with ``dfcn.spectrum`` too, also the
+    per-fixed-point data, as for a first call at a new ``p``; and
+    ``dfcn.fixed``, the tilt of rotated stars)."""
+    for name in modules:
+        mod = sys.modules.get(name)
+        for obj in vars(mod).values() if mod else ():
+            clear = getattr(obj, "cache_clear", None)
+            if callable(clear):
+                clear()
 
 
 def bench_response(R, timer, quick):
@@ -483,6 +487,18 @@ def bench_response(R, timer, quick):
                 szz = np.asarray(res.sigma_zz).reshape(-1)
                 row["warm"] = dict(rtol=1e-3, time=t, error=float(
                     np.abs(szz - ref).max() / scale))
+            # New fixed point: the per-fixed-point spectral data (the
+            # characteristic polynomial, the deflation) are not cached
+            # either, as for a first call at a new p (the explorer's p
+            # slider).
+            def first():
+                _clear_response_caches(("dfcn.response", "dfcn.spectrum",
+                                        "dfcn.fixed"))
+                return response(star, p, load, x, z, rtol=1e-3)
+            t, res = timer(first)
+            szz = np.asarray(res.sigma_zz).reshape(-1)
+            row["new_fp"] = dict(rtol=1e-3, time=t, error=float(
+                np.abs(szz - ref).max() / scale))
         row["match"] = match([d for d in row["dfcn"] if d["time"]], row["recipe"])
         rows.append(row)
     return rows
@@ -750,12 +766,19 @@ def write_report(res, path, figure):
               "`ResponseSolver(..., rtol=1e-3).evaluate(x, z)` on a fresh "
               "solver that has answered z' = 1.05 z only (best of 7); mostly "
               "exponentials, transforms and the error control run, plus any "
-              "wavenumbers z needs beyond those of z':", "",
-              "| z | warm time | error | recipe/warm time |", "|---|---|---|---|"]
+              "wavenumbers z needs beyond those of z'. New fixed point (not a "
+              "target; the p slider): the same cold call at rtol 1e-3 with the "
+              "per-fixed-point caches of `dfcn.spectrum` and `dfcn.fixed` cleared too (the "
+              "cold rows above keep them):", "",
+              "| z | warm time | error | recipe/warm time | new fixed point time "
+              "| recipe/new fixed point time |", "|---|---|---|---|---|---|"]
         for r in warm:
-            w = r["warm"]
+            w, nf = r["warm"], r.get("new_fp")
+            rec = r['recipe'][0]['time']
             L.append(f"| {r['z']:g} | {fmt_t(w['time'])} | {fmt_e(w['error'])} | "
-                     f"{fmt_r(r['recipe'][0]['time'] / w['time'])} |")
+                     f"{fmt_r(rec / w['time'])} | "
+                     + (f"{fmt_t(nf['time'])} | {fmt_r(rec / nf['time'])} |"
+                        if nf else "- | - |"))
     rt = res.get("response_targets", {})
     if rt.get("speedup_at_recipe_err_z1"):
         L += ["", f"At the recipe's z = 1 error ({fmt_e(rt['recipe_err_z1'])}), recipe "
