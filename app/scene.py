@@ -523,7 +523,7 @@ class Scene:
         xh = self._x_half(zmax) / 1.25
         x = np.linspace(-xh, xh, N_MAP_X)
         z = np.linspace(0.0, zmax, N_MAP_Z)
-        r = self.solver()(x, z)
+        r = self.solver()(x, z, fields="sigma_zz")     # all the map shows
         img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
         deep = img[z >= 0.1 * zmax]
         hi = float(np.quantile(deep, 0.999)) if deep.size else float(img.max())
@@ -720,8 +720,8 @@ class _ResponseEvaluator:
         self.force_z = float(self._solver.force_z)
         self.force_x = float(self._solver.force_x)
 
-    def __call__(self, x, z):
-        return self._solver.evaluate(x, z)
+    def __call__(self, x, z, fields="all"):
+        return self._solver.evaluate(x, z, fields=fields)
 
     def asymptote(self, x, z):
         """Eq. responselargez with the same total forces (z > 0)."""

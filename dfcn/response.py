@@ -137,6 +137,7 @@ _RTOL_POLISH = 1e-8     # below it the eigenvalues are polished (spectrum)
 _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth
 _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
 _CHUNK = 4_000_000       # complex entries of Q evaluated at once
+_FIELDS = ("all", "sigma_zz")   # what evaluate computes
 
 
 # ---------------------------------------------------------------------------
@@ -369,14 +370,16 @@ class Response:
     x, z : ndarray
         The points asked for (1-D; a scalar argument gives a 0-d array and
         drops that axis from the fields below).
-    P : ndarray, shape (6, len(z), len(x))
+    P : ndarray, shape (6, len(z), len(x)), or None
         Perturbations ``p_n(x, z)`` of all six chain densities (horizontal
-        directions included).
+        directions included); ``None`` when only ``sigma_zz`` was asked for
+        (``fields="sigma_zz"``), as are ``sigma_xx`` and ``sigma_xz``.
     sigma_zz, sigma_xx, sigma_xz : ndarray, shape (len(z), len(x))
         Stress perturbation (Eq. stresstensor).
     error_estimate : ndarray, shape (len(z),)
         Estimated bound on ``max_x`` of the absolute error of the three stress
-        components, relative to ``max_x |sigma_zz|`` at that depth (the max
+        components (of ``sigma_zz`` alone with ``fields="sigma_zz"``),
+        relative to ``max_x |sigma_zz|`` at that depth (the max
         over the points asked for and over the estimated support of the
         response).  Sum of the aliasing estimate ``|p_h - p_2h|``, the
         envelope tail beyond ``q_max`` and a rounding term.
@@ -667,7 +670,7 @@ class ResponseSolver:
         ok = T <= thr[:, None]
         return np.where(ok.any(axis=1), Q[np.argmax(ok, axis=1)], Q[-1])
 
-    def _plan(self, k, z, thr, fail):
+    def _plan(self, k, z, thr, fail, zz_only=False):
         """Cut-off node of the grid ``h = 2^-k`` at depths ``z``: the first
         node beyond which the envelope tail is ``<= thr`` (absolute).
 
@@ -680,8 +683,10 @@ class ResponseSolver:
         its peak.  Where the grid is too short, the crossing is predicted
         from a Gaussian-in-``q^2`` model of the samples, the grid extended
         to it and checked again.  ``fail(i, nodes)`` raises for the node
-        budget.
+        budget.  With ``zz_only`` the envelope is that of ``sigma_zz`` alone
+        (all that is then evaluated).
         """
+        rows = slice(0, 1) if zz_only else slice(None)
         h = 2.0 ** -k
         if k not in self._sparse_done:
             # First use of this step: the dyadic samples and the grid to the
@@ -705,11 +710,12 @@ class ResponseSolver:
             envs = []
             for s in range(0, z.size, per):
                 zz = z[s:s + per]
-                env = self._envelope(g.absS, g.kappa.real, zz)       # (., n, 3)
+                env = self._envelope(g.absS[:, rows], g.kappa.real, zz)  # (., n, s)
                 # (kept whole for one chunk; reduced at once for several)
                 envs.append(env if per >= z.size else
                             np.cumsum(env, axis=1).max(axis=2))
-                Ee = self._envelope(self._env_absS[i0:], self._env_re[i0:], zz)
+                Ee = self._envelope(self._env_absS[i0:, rows],
+                                    self._env_re[i0:], zz)
                 Es = np.concatenate([env, Ee], axis=1).max(axis=2)
                 T[s:s + per] = _tails(Es, qs)
                 E[s:s + per] = Es[:, n - 1:]
@@ -740,8 +746,11 @@ class ResponseSolver:
 
     # -- evaluation ---------------------------------------------------------
 
-    def evaluate(self, x, z):
+    def evaluate(self, x, z, *, fields="all"):
         """The response at points ``x`` and depths ``z`` (see :func:`response`)."""
+        if fields not in _FIELDS:
+            raise ValueError(f"fields must be 'all' or 'sigma_zz'; got {fields!r}")
+        zz_only = fields == "sigma_zz"
         x_in, z_in = x, z
         x = real_array("x", np.atleast_1d(x_in), ndim=1)
         z = real_array("z", np.atleast_1d(z_in), ndim=1, low=0.0,
@@ -752,7 +761,7 @@ class ResponseSolver:
         k = self._ladder(xlo, xhi, lo, hi)
         uniform = _is_uniform(x)
         nz = z.size
-        P = np.empty((6, nz, x.size))
+        P = np.empty((1 if zz_only else 6, nz, x.size))
         scale = np.zeros(nz)
         hstep = np.empty(nz)
         qmax = np.empty(nz)
@@ -789,9 +798,10 @@ class ResponseSolver:
                 sel = todo[k[todo] == kk]
                 kk = int(kk)
                 plan = self._plan(kk, z[sel], 0.25 * tol_abs[sel],
-                                  lambda i, nodes, sel=sel: fail(i, nodes, sel))
+                                  lambda i, nodes, sel=sel: fail(i, nodes, sel),
+                                  zz_only)
                 out = self._evaluate_grid(x, z[sel], kk, plan, uniform,
-                                          lo[sel], hi[sel])
+                                          lo[sel], hi[sel], zz_only)
                 P[:, sel], alias[sel], noise[sel], scale[sel] = out
                 trunc[sel] = plan.tail
                 hstep[sel] = 2.0 ** -kk
@@ -810,13 +820,18 @@ class ResponseSolver:
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0),
                            np.inf)
-        sig = stress(self.star, P)
         # Scalar x or z drop their axis.
         iz = slice(None) if np.ndim(z_in) else 0
         ix = slice(None) if np.ndim(x_in) else 0
+        if zz_only:
+            szz, sig, P = P[0], None, None
+        else:
+            sig = stress(self.star, P)
+            szz, P = sig.sigma_zz, P[:, iz, ix]
         return Response(
-            x=x[ix], z=z[iz], P=P[:, iz, ix], sigma_zz=sig.sigma_zz[iz, ix],
-            sigma_xx=sig.sigma_xx[iz, ix], sigma_xz=sig.sigma_xz[iz, ix],
+            x=x[ix], z=z[iz], P=P, sigma_zz=szz[iz, ix],
+            sigma_xx=None if sig is None else sig.sigma_xx[iz, ix],
+            sigma_xz=None if sig is None else sig.sigma_xz[iz, ix],
             error_estimate=rel[iz], q_step=hstep[iz], q_max=qmax[iz],
             force_z=self.force_z, force_x=self.force_x,
             fixed_point=self.fixed_point, load=self.load)
@@ -825,7 +840,7 @@ class ResponseSolver:
         """Largest ladder index allowed by the node budget."""
         return np.floor(np.log2(_MAX_NODES / np.maximum(qmax, 1e-300)))
 
-    def _evaluate_grid(self, x, z, k, plan, uniform, lo, hi):
+    def _evaluate_grid(self, x, z, k, plan, uniform, lo, hi, zz_only=False):
         """Fields; absolute alias and rounding estimates; scales.
 
         Grid step ``h = 2^-k``, nodes ``0 .. plan.last`` per depth.  The
@@ -834,7 +849,9 @@ class ResponseSolver:
         halves), so ``|p_h - p_2h|`` is ``|p_h|`` half a period away, the
         same sum with the coefficients times ``(-1)^j``.  The fields, these
         shifted stresses and ``sigma_zz`` on one whole period (the probes of
-        the scale) come from one packed transform and one FFT.
+        the scale) come from one packed transform and one FFT.  With
+        ``zz_only`` the fields are ``sigma_zz`` alone (1, nz, len(x)), its
+        shifted copy the only alias row: two rows per depth, not nine.
         """
         g = self._grids[k]
         h = g.h
@@ -858,8 +875,12 @@ class ResponseSolver:
         wts = np.where(j <= plan.last[:, None], h / np.pi, 0.0)
         wts[:, 0] *= 0.5
         sign = (j & 1) * 2.0 - 1.0
-        per = max(1, _CHUNK // (6 * (n + m)))
-        P = np.empty((6, nz, m))
+        # Rows of the packed transform: the fields (the six Q_n, or sigma_zz
+        # alone), then the stresses times -(-1)^j (sigma_zz first).
+        nf, ns = (1, 1) if zz_only else (6, 3)
+        Bzz = np.einsum("n,qnm->qm", self._w_sig[0], B) if zz_only else None
+        per = max(1, _CHUNK // (nf * (n + m)))
+        P = np.empty((nf, nz, m))
         err_alias = np.empty(nz)
         scale = np.empty(nz)
         l1 = np.empty(nz)
@@ -867,18 +888,22 @@ class ResponseSolver:
             c = min(per, nz - s)
             e = np.exp(kappa * z[s:s + per, None, None])
             e *= wts[s:s + per, :, None]
-            a = np.empty((c, 9, n), complex)
-            np.einsum("qnm,zqm->znq", B, e, out=a[:, :6])       # weighted Q
-            np.einsum("sn,znq->zsq", self._w_sig, a[:, :6], out=a[:, 6:])
-            a[:, 6:] *= sign                                     # p_h - p_2h
-            f = _sum(a.reshape(9 * c, n), h, x, uniform).reshape(c, 9, m)
-            P[:, s:s + per] = f[:, :6].swapaxes(0, 1)
-            err_alias[s:s + per] = np.abs(f[:, 6:]).reshape(c, -1).max(axis=1)
-            probe = _period_sum(a[:, 6] * sign, N)                # sigma_zz, (c, N)
+            a = np.empty((c, nf + ns, n), complex)
+            if zz_only:
+                np.einsum("qm,zqm->zq", Bzz, e, out=a[:, 0])    # weighted sigma_zz
+                a[:, 1] = a[:, 0]
+            else:
+                np.einsum("qnm,zqm->znq", B, e, out=a[:, :6])   # weighted Q
+                np.einsum("sn,znq->zsq", self._w_sig, a[:, :6], out=a[:, 6:])
+            a[:, nf:] *= sign                                    # p_h - p_2h
+            f = _sum(a.reshape(-1, n), h, x, uniform).reshape(c, nf + ns, m)
+            P[:, s:s + per] = f[:, :nf].swapaxes(0, 1)
+            err_alias[s:s + per] = np.abs(f[:, nf:]).reshape(c, -1).max(axis=1)
+            probe = _period_sum(a[:, nf] * sign, N)              # sigma_zz, (c, N)
             probe = np.where(inside[s:s + per], np.abs(probe), 0.0).max(axis=1)
-            szz = np.abs(self._w_sig[0] @ f[:, :6]).max(axis=1)
-            scale[s:s + per] = np.maximum(szz, probe)
-            l1[s:s + per] = np.abs(a[:, :6]).sum(axis=2).max(axis=1)
+            szz = f[:, 0] if zz_only else self._w_sig[0] @ f[:, :6]
+            scale[s:s + per] = np.maximum(np.abs(szz).max(axis=1), probe)
+            l1[s:s + per] = np.abs(a[:, :nf]).sum(axis=2).max(axis=1)
         # Rounding: of the transform, and of V c where the eigenvectors
         # are nearly parallel (c large, cancelling).
         err_noise = direct * l1 + 100 * _EPS * plan.lb
@@ -1081,7 +1106,8 @@ def _sum(a, h, x, uniform):
 # Public functions
 # ---------------------------------------------------------------------------
 
-def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None):
+def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None,
+             fields="all"):
     """Linear response of the semi-infinite slab to a Gaussian load.
 
     Parameters
@@ -1102,6 +1128,11 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None):
         value is reported in ``error_estimate``, never hidden.
     anisotropy, tilt : float, optional
         General fixed point (see :func:`dfcn.fixed_point`).
+    fields : {"all", "sigma_zz"}, keyword-only
+        ``"sigma_zz"`` computes ``sigma_zz`` alone (``P``, ``sigma_xx`` and
+        ``sigma_xz`` are then ``None``, and ``error_estimate`` is that of
+        ``sigma_zz``): one transform row and one alias row per depth instead
+        of nine, for maps of the vertical stress.
 
     Returns
     -------
@@ -1114,7 +1145,7 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None):
     the method (Eq. linearh, Eq. responseform).
     """
     return ResponseSolver(star, p, load, rtol, anisotropy=anisotropy,
-                          tilt=tilt).evaluate(x, z)
+                          tilt=tilt).evaluate(x, z, fields=fields)
 
 
 def flamant(x, z, force=1.0, *, force_x=0.0):

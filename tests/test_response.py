@@ -195,6 +195,39 @@ def test_error_estimate_bounds_true_error(star, fpkw, load, pts, rtol):
         assert r.error_estimate <= rtol
 
 
+@pytest.mark.parametrize("star,fpkw,load,pts", [
+    ("horizontal", dict(p=3.0), HH, [(0.0, 0.0), (0.3, 0.5), (1.5, 2.0)]),
+    ("vertical", dict(p=2.0), V15, [(0.05, 0.0), (0.7, 0.2), (0.0, 2.0)]),
+    ("vertical", dict(anisotropy=1.2, tilt=0.15), V0, [(0.2, 0.5), (-0.3, 2.5)]),
+])
+def test_sigma_zz_only(star, fpkw, load, pts):
+    """``fields="sigma_zz"``: the sigma_zz of the full evaluation (within
+    the two error estimates), its own estimate bounding its true error, and
+    nothing else computed."""
+    fp = fixed_point(star, **fpkw)
+    kw = dict(fpkw)
+    p = kw.pop("p", None)
+    full = ResponseSolver(star, p, load, 1e-9, **kw)
+    only = ResponseSolver(star, p, load, 1e-9, **kw)
+    x = np.linspace(-15, 15, 3001)
+    z = np.array([z for _, z in pts])
+    a, b = full.evaluate(x, z), only.evaluate(x, z, fields="sigma_zz")
+    assert b.P is None and b.sigma_xx is None and b.sigma_xz is None
+    assert b.sigma_zz.shape == a.sigma_zz.shape == (z.size, x.size)
+    scale = np.abs(a.sigma_zz).max(axis=1)
+    diff = np.abs(a.sigma_zz - b.sigma_zz).max(axis=1) / scale
+    # (its own cut-off: the envelope of sigma_zz alone may end sooner)
+    assert np.all(diff <= a.error_estimate + b.error_estimate), diff
+    assert np.all(b.error_estimate <= 1e-9)
+    for (xi, zi), s in zip(pts, scale):
+        ref = _quad_reference(fp, load, xi, zi)[0]
+        r = only.evaluate(xi, zi, fields="sigma_zz")
+        assert r.sigma_zz.shape == () and r.P is None
+        assert abs(r.sigma_zz - ref) / s <= r.error_estimate, (xi, zi)
+    with pytest.raises(ValueError, match="fields must be 'all' or 'sigma_zz'"):
+        response(star, p, load, 0.0, 1.0, fields="sigma_xx", **kw)
+
+
 @pytest.mark.slow
 def test_mpmath_reference_hard_point():
     """30-digit reference at one point (horizontal p = 3, z = 0.5)."""

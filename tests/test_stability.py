@@ -355,11 +355,13 @@ RESPONSE_REF_CASES = [
 
 @pytest.mark.parametrize("p,width,z", RESPONSE_REF_CASES)
 @pytest.mark.parametrize("rtol", [1e-4, 1e-8])
-def test_response_error_estimate_bounds_true_error(p, width, z, rtol):
+@pytest.mark.parametrize("fields", ["all", "sigma_zz"])
+def test_response_error_estimate_bounds_true_error(p, width, z, rtol, fields):
     star = Star("horizontal")
     x = _window(star, p, width, z, 401)
     ref = refs.response_reference_double(z, x, width, p=p)
-    res = response(star, p, GaussianLoad({0: 1.0, 1: 1.0}, width), x, z, rtol=rtol)
+    res = response(star, p, GaussianLoad({0: 1.0, 1: 1.0}, width), x, z,
+                   rtol=rtol, fields=fields)
     err = np.abs(res.sigma_zz - ref).max() / np.abs(ref).max()
     # The double-precision reference is good to ~eps ||M|| z (it agrees with
     # mpmath to 5e-13 at z = 1e3): below that the comparison says nothing.
