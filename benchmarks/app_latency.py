@@ -11,7 +11,7 @@ applied in the browser (not the canvas repaint).
 
 Reported, each as median and 95th percentile:
 
-* explorer: p (spectrum view and response view), depth z (response view),
+* explorer: p (spectrum, response and map views), depth z (response view),
   star orientation (spectrum view); the minimal app's slider;
 * the same with 20 concurrent sessions (20 pages changing at once);
 * server memory (RSS) after 10 and after 2000 depth updates of one session.
@@ -94,6 +94,9 @@ SCENARIOS = {
                           "response"),
     "orientation (spectrum view)": ("spectrum", RADIO_ORIENTATION, "active",
                                     "orientation", "spectrum"),
+    # The heaviest view: sigma_zz on 161 x 241 points and its contours.
+    "p (map view)": ("map", SLIDER.format("fixed point p"), "value", "p",
+                     "map_image"),
 }
 
 
