@@ -410,15 +410,15 @@ class Response:
 class _Grid:
     """Spectral data on ``q_n = n h`` (n = 0..N-1), extended on demand;
     ``absS = sum_n |w_sn B_nm|`` (the three stresses) is kept for the
-    envelope."""
+    envelope; the node ``q = 0`` (``kappa0``, ``B0``, ``absS0``) starts it."""
 
     __slots__ = ("h", "kappa", "B", "absS")
 
-    def __init__(self, h, kappa0, B0, w_abs):
+    def __init__(self, h, kappa0, B0, absS0):
         self.h = h
         self.kappa = kappa0[None]
         self.B = B0[None]
-        self.absS = w_abs @ np.abs(self.B)
+        self.absS = absS0[None]
 
 
 class _Plan(NamedTuple):
@@ -492,6 +492,7 @@ class ResponseSolver:
         self._w_sig = star.stress_weights
         self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
+        self._absS0 = self._moduli(self._B0)
         # Large-q decay rate of the slowest decaying mode: M(q) -> -i q vx/vz
         # + J C^-1 (J_{n, n+3} = 0 couples no two directions of equal
         # vx/vz), so kappa_n -> -i q vx_n/vz_n + J_nn/vz_n, J_nn = -(1 +
@@ -526,6 +527,11 @@ class ResponseSolver:
         V = dm.vectors
         g = self.load._transform(self.amplitudes, dm.q)[:, :, None]
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
+
+    def _moduli(self, B):
+        """``sum_n |w_sn B_nm|`` (..., 3, m) of ``B`` (..., 6, m): the
+        weights of the stresses' envelope (Eq. stresstensor)."""
+        return self._w_abs @ np.abs(B)
 
     def _zero_mode(self):
         """Exact q = 0 data: null space of J plus the fast decaying modes.
@@ -588,7 +594,7 @@ class ResponseSolver:
                 self._env_B = np.concatenate([self._env_B, B[store]])[order]
                 # (the stress moduli of the new samples only)
                 self._env_absS = np.concatenate(
-                    [self._env_absS, self._w_abs @ np.abs(B[store])])[order]
+                    [self._env_absS, self._moduli(B[store])])[order]
                 self._env_re = self._env_kappa.real.copy()
         return kappa, B
 
@@ -598,7 +604,7 @@ class ResponseSolver:
         g = self._grids.get(k)
         if g is None:
             g = self._grids[k] = _Grid(2.0 ** -k, self._kappa0, self._B0,
-                                       self._w_abs)
+                                       self._absS0)
         have = g.kappa.shape[0]
         extra = np.empty(0) if extra is None else extra
         if n > have or extra.size:
@@ -609,7 +615,7 @@ class ResponseSolver:
                 g.kappa = np.concatenate([g.kappa, kappa[:qn.size]])
                 g.B = np.concatenate([g.B, B[:qn.size]])
                 g.absS = np.concatenate([g.absS,
-                                         self._w_abs @ np.abs(B[:qn.size])])
+                                         self._moduli(B[:qn.size])])
         return g
 
     # -- quadrature plan ----------------------------------------------------
@@ -659,7 +665,7 @@ class ResponseSolver:
         D = float(self.branches.D.min())
         r = self._large_q_rate
         qc = math.sqrt(r / D)
-        A = float((self._w_abs @ np.abs(self._B0)).sum(axis=1).max())
+        A = float(self._absS0.sum(axis=1).max())
         Q = np.geomspace(1e-3 * min(qc, 1.0 / w), 2.0 ** self._e_top, 512)
         beta = np.sqrt(w * w / 4 + D * z)[:, None]                   # (nz, 1)
         slow = (np.sqrt(np.pi) / (2 * beta)) * np.maximum(
