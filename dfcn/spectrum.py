@@ -56,7 +56,9 @@ Fast path (``spectrum``). With ``s = i q``, ``f = sum_ab A_ab s^a kappa^b`` is
 a real polynomial of total degree 6 whose coefficients depend only on the fixed
 point. They are computed once (cached) from the block form: ``det(L) det(R) f =
 det B(s, kappa)`` with ``B = L (J - s S - kappa C) R`` linear in ``(s,
-kappa)``, expanded over its 720 permutation terms, so that every coefficient is
+kappa)``, expanded over its 720 permutation terms (row by row, the partial
+products that share a set of used columns summed before the next row: 192
+polynomial products, ``_det_terms``), so that every coefficient is
 a plain sum of products of the blocks: the force balance zeros (no terms of
 degree 0 and 1) are exact and the ``O((p - 1)^2)`` quadratic part keeps full
 relative accuracy (its pencil gives ``c`` of Eq. hab / Eq. vab to 1e-12 at ``p
