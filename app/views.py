@@ -22,8 +22,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import panel as pn
 from bokeh.models import (Arrow, ColorBar, ColumnDataSource,
-                          CustomJSTickFormatter, LinearColorMapper, Range1d,
-                          Title, VeeHead)
+                          CustomJSTickFormatter, Div, GlyphRenderer,
+                          LinearColorMapper, Range1d, Title, VeeHead)
 from bokeh.palettes import Category10_10, Viridis256
 from bokeh.plotting import figure
 from panel.io.state import set_curdoc
@@ -253,9 +253,19 @@ class _Figures:
                 titles.append(t)
             self.readout_titles[part] = titles
 
+        # No per-renderer copies of each glyph for the unselected and muted
+        # states ("auto": BokehJS derives them; nothing here selects or
+        # mutes): a sixth fewer models in the document, and the server
+        # walks all of them for every message it sends or receives.
+        for f in (self.phase, *self.spectrum.values(), self.response,
+                  self.map, self.slab, self.slab_stress):
+            for r in f.renderers:
+                if isinstance(r, GlyphRenderer):
+                    r.nonselection_glyph = r.muted_glyph = "auto"
+
 
 def _readout_html(readouts, sep="<br>"):
-    """Readouts as HTML (an HTML pane: no Markdown parsing per update)."""
+    """Readouts as HTML (the text of a Div: no Markdown parsing per update)."""
     return sep.join(f"<b>{html.escape(k)}</b>: {html.escape(v)}"
                     for k, v in readouts.items())
 
@@ -424,9 +434,14 @@ def build(state=None, *, refresh=True):
                 bc_w[n].visible = False
 
     # -- panes --------------------------------------------------------------
-    md = {name: pn.pane.HTML("", sizing_mode="stretch_width",
-                                 styles={"font-size": "13pt"})
-          for name in PARTS}
+    # Readouts: Bokeh Divs whose text is set in place.  (A Panel HTML pane
+    # re-sends all its properties on every update, stylesheet models
+    # included, and each such change makes Bokeh walk the whole document:
+    # a seventh of the server's time per slider step with 20 sessions.)
+    readouts = {name: Div(text="", sizing_mode="stretch_width",
+                          styles={"font-size": "13pt"}) for name in PARTS}
+    md = {name: pn.pane.Bokeh(div, sizing_mode="stretch_width")
+          for name, div in readouts.items()}
     alerts = {v: pn.pane.Alert("", alert_type="warning", visible=False,
                                sizing_mode="stretch_width") for v in VIEWS}
     spec_panes = {k: pn.pane.Bokeh(f, sizing_mode="stretch_width")
@@ -483,7 +498,7 @@ def build(state=None, *, refresh=True):
             for t in figs.readout_titles[name]:
                 t.text = text
         else:
-            md[name].object = _readout_html(
+            readouts[name].text = _readout_html(
                 data.readouts, sep=" · " if name == "fixed" else "<br>")
         if part.view is not None and name != "map_marker":
             alerts[part.view].param.update(
