@@ -988,7 +988,9 @@ def test_det_terms_is_the_permutation_expansion():
     """The shared-column Laplace expansion of ``det(B0 + s Bs + kappa Bk)``
     gives the 720-term permutation sum coefficient by coefficient (signed
     and moduli), evaluated exactly in rational arithmetic; its value is the
-    determinant at sample points."""
+    determinant at sample points; and for the real blocks of a fixed point
+    its coefficients are the exact sums to the expansion's working
+    precision (a double expansion misses that by ~1e-16 of the moduli)."""
     import itertools
     from fractions import Fraction
     spectrum_mod = importlib.import_module("dfcn.spectrum")
@@ -1025,3 +1027,48 @@ def test_det_terms_is_the_permutation_expansion():
                   for a in range(7) for b in range(7))
         det = np.linalg.det(B0 + s * Bs + kappa * Bk)
         assert abs(val - det) <= 1e-13 * max(1.0, abs(det))
+    # Real blocks (the vertical star at p = 2): the coefficients are the
+    # exact sums of the terms to the working precision of the expansion
+    # (np.longdouble: ~1e-19 of the moduli on x86-64), far inside the
+    # double rounding of the moduli row.
+    fp = fixed_point("vertical", 2.0)
+    captured = {}
+
+    def spy(B0, Bs, Bk):
+        captured["B"] = (B0, Bs, Bk)
+        return real_det_terms(B0, Bs, Bk)
+
+    real_det_terms = spectrum_mod._det_terms
+    spectrum_mod._bivariate_cached.cache_clear()
+    try:
+        spectrum_mod._det_terms = spy
+        spectrum_mod._bivariate(fp)
+    finally:
+        spectrum_mod._det_terms = real_det_terms
+        spectrum_mod._bivariate_cached.cache_clear()
+    B0, Bs, Bk = captured["B"]
+    got = real_det_terms(B0, Bs, Bk)
+    ref = np.zeros((7, 7), dtype=object)
+    ref[...] = Fraction(0)
+    entries = [[[Fraction(float(B[i, j])) for j in range(6)] for i in range(6)]
+               for B in (B0, Bs, Bk)]
+    for perm in itertools.permutations(range(6)):
+        inv = sum(perm[a] > perm[b] for a in range(6) for b in range(a + 1, 6))
+        poly = {(0, 0): Fraction(-1 if inv % 2 else 1)}
+        for i, j in enumerate(perm):
+            new = {}
+            for (a, b), v in poly.items():
+                for (da, db), t in zip(((0, 0), (1, 0), (0, 1)), range(3)):
+                    w = entries[t][i][j]
+                    if w:
+                        key = (a + da, b + db)
+                        new[key] = new.get(key, Fraction(0)) + v * w
+            poly = new
+        for (a, b), v in poly.items():
+            ref[a, b] += v
+    tol = 64 * float(np.finfo(np.longdouble).eps)
+    ref = ref.astype(float)
+    err = np.abs(got[0] - ref)
+    # (and the last bit of the final rounding to double)
+    assert np.all(err <= tol * got[1] + np.spacing(np.abs(ref))), \
+        (err / got[1]).max()
