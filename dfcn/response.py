@@ -202,7 +202,7 @@ class GaussianLoad:
     def __reduce__(self):
         # Rebuilt through __init__ (pickle's default restores the slots by
         # setattr, which an immutable object refuses).
-        return GaussianLoad, (dict(self._amps), self.width)
+        return type(self), (dict(self._amps), self.width)
 
     @property
     def amplitudes(self):
@@ -885,7 +885,10 @@ class ResponseSolver:
         # alone), then the stresses times -(-1)^j (sigma_zz first).
         nf, ns = (1, 1) if zz_only else (6, 3)
         Bzz = np.einsum("n,qnm->qm", self._w_sig[0], B) if zz_only else None
-        per = max(1, _CHUNK // (nf * (n + m)))
+        # Depths per chunk: the exponentials e (n x modes), the packed rows
+        # a (n each) and their sums f (m each) within _CHUNK entries.
+        nr = nf + ns
+        per = max(1, _CHUNK // ((kappa.shape[1] + nr) * n + nr * m))
         P = np.empty((nf, nz, m))
         err_alias = np.empty(nz)
         scale = np.empty(nz)
@@ -894,7 +897,7 @@ class ResponseSolver:
             c = min(per, nz - s)
             e = np.exp(kappa * z[s:s + per, None, None])
             e *= wts[s:s + per, :, None]
-            a = np.empty((c, nf + ns, n), complex)
+            a = np.empty((c, nr, n), complex)
             if zz_only:
                 np.einsum("qm,zqm->zq", Bzz, e, out=a[:, 0])    # weighted sigma_zz
                 a[:, 1] = a[:, 0]
@@ -902,7 +905,7 @@ class ResponseSolver:
                 np.einsum("qnm,zqm->znq", B, e, out=a[:, :6])   # weighted Q
                 np.einsum("sn,znq->zsq", self._w_sig, a[:, :6], out=a[:, 6:])
             a[:, nf:] *= sign                                    # p_h - p_2h
-            f = _sum(a.reshape(-1, n), h, x, uniform).reshape(c, nf + ns, m)
+            f = _sum(a.reshape(-1, n), h, x, uniform).reshape(c, nr, m)
             P[:, s:s + per] = f[:, :nf].swapaxes(0, 1)
             err_alias[s:s + per] = np.abs(f[:, nf:]).reshape(c, -1).max(axis=1)
             probe = _period_sum(a[:, nf] * sign, N)              # sigma_zz, (c, N)

@@ -858,6 +858,12 @@ def test_near_isotropic_budget_message_names_rtol():
                  np.linspace(-1e9, 1e9, 11), 1.0)
 
 
+class _NamedLoad(GaussianLoad):
+    """A subclass (pickle must rebuild it as itself)."""
+
+    __slots__ = ()
+
+
 def test_load_response_and_solver_pickle():
     """GaussianLoad is immutable yet pickles and copies (through its
     constructor); so do the Response holding one and a ResponseSolver with
@@ -869,6 +875,8 @@ def test_load_response_and_solver_pickle():
         assert clone == load and hash(clone) == hash(load)
         with pytest.raises(AttributeError):
             clone.width = 1.0
+    sub = _NamedLoad({0: 1.0}, 0.5)
+    assert type(pickle.loads(pickle.dumps(sub))) is _NamedLoad
     x = np.linspace(-4.0, 4.0, 33)
     res = response("horizontal", 3.0, load, x, 1.0, rtol=1e-6)
     res2 = pickle.loads(pickle.dumps(res))

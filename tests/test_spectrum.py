@@ -984,6 +984,37 @@ def test_decaying_modes_q_range():
     assert np.all(np.isfinite(dm.kappa)) and np.all(dm.kappa.real < 0)
 
 
+def _exact_det_terms(B0, Bs, Bk):
+    """The 720-term permutation expansion of ``det(B0 + s Bs + kappa Bk)`` in
+    exact rational arithmetic (of the doubles given): coefficients ``[a, b]``
+    of ``s^a kappa^b`` and the sums of the moduli of the terms, (2, 7, 7)
+    arrays of Fractions."""
+    import itertools
+    from fractions import Fraction
+    entries = [[[Fraction(float(B[i, j])) for j in range(6)] for i in range(6)]
+               for B in (B0, Bs, Bk)]
+    ref = np.empty((2, 7, 7), dtype=object)
+    ref[...] = Fraction(0)
+    for perm in itertools.permutations(range(6)):
+        inv = sum(perm[a] > perm[b] for a in range(6) for b in range(a + 1, 6))
+        polys = ({(0, 0): Fraction(-1 if inv % 2 else 1)}, {(0, 0): Fraction(1)})
+        for i, j in enumerate(perm):
+            c = [entries[t][i][j] for t in range(3)]
+            for row, cc in enumerate((c, [abs(v) for v in c])):
+                new = {}
+                for (a, b), v in polys[row].items():
+                    for (da, db), w in zip(((0, 0), (1, 0), (0, 1)), cc):
+                        if w:
+                            key = (a + da, b + db)
+                            new[key] = new.get(key, Fraction(0)) + v * w
+                polys[row].clear()
+                polys[row].update(new)
+        for row in range(2):
+            for (a, b), v in polys[row].items():
+                ref[row, a, b] += v
+    return ref
+
+
 def test_det_terms_is_the_permutation_expansion():
     """The shared-column Laplace expansion of ``det(B0 + s Bs + kappa Bk)``
     gives the 720-term permutation sum coefficient by coefficient (signed
@@ -991,8 +1022,6 @@ def test_det_terms_is_the_permutation_expansion():
     determinant at sample points; and for the real blocks of a fixed point
     its coefficients are the exact sums to the expansion's working
     precision (a double expansion misses that by ~1e-16 of the moduli)."""
-    import itertools
-    from fractions import Fraction
     spectrum_mod = importlib.import_module("dfcn.spectrum")
     rng = np.random.default_rng(7)
     # Small integers over 8: every product and sum of the rational
@@ -1000,28 +1029,7 @@ def test_det_terms_is_the_permutation_expansion():
     B0, Bs, Bk = rng.integers(-9, 10, size=(3, 6, 6)) / 8.0
     B0[:2] = B0[:, :2] = 0.0                 # the force-balance zeros
     got = spectrum_mod._det_terms(B0, Bs, Bk)
-    ref = np.zeros((2, 7, 7), dtype=object)
-    ref[...] = Fraction(0)
-    for perm in itertools.permutations(range(6)):
-        inv = sum(perm[a] > perm[b] for a in range(6) for b in range(a + 1, 6))
-        terms = {(0, 0): Fraction(-1 if inv % 2 else 1)}
-        mods = {(0, 0): Fraction(1)}
-        for i, j in enumerate(perm):
-            c = [Fraction(float(B[i, j])) for B in (B0, Bs, Bk)]
-            for poly, cc in ((terms, c), (mods, [abs(v) for v in c])):
-                new = {}
-                for (a, b), v in poly.items():
-                    for (da, db), w in zip(((0, 0), (1, 0), (0, 1)), cc):
-                        if w:
-                            key = (a + da, b + db)
-                            new[key] = new.get(key, Fraction(0)) + v * w
-                poly.clear()
-                poly.update(new)
-        for row, poly in enumerate((terms, mods)):
-            for (a, b), v in poly.items():
-                ref[row, a, b] += v
-    ref = ref.astype(float)
-    assert np.array_equal(got, ref)
+    assert np.array_equal(got, _exact_det_terms(B0, Bs, Bk).astype(float))
     for s, kappa in ((0.3, -0.7), (-1.9, 2.2)):
         val = sum(got[0, a, b] * s ** a * kappa ** b
                   for a in range(7) for b in range(7))
@@ -1031,44 +1039,25 @@ def test_det_terms_is_the_permutation_expansion():
     # exact sums of the terms to the working precision of the expansion
     # (np.longdouble: ~1e-19 of the moduli on x86-64), far inside the
     # double rounding of the moduli row.
-    fp = fixed_point("vertical", 2.0)
     captured = {}
+    real_det_terms = spectrum_mod._det_terms
 
     def spy(B0, Bs, Bk):
         captured["B"] = (B0, Bs, Bk)
         return real_det_terms(B0, Bs, Bk)
 
-    real_det_terms = spectrum_mod._det_terms
     spectrum_mod._bivariate_cached.cache_clear()
     try:
         spectrum_mod._det_terms = spy
-        spectrum_mod._bivariate(fp)
+        spectrum_mod._bivariate(fixed_point("vertical", 2.0))
     finally:
         spectrum_mod._det_terms = real_det_terms
         spectrum_mod._bivariate_cached.cache_clear()
-    B0, Bs, Bk = captured["B"]
-    got = real_det_terms(B0, Bs, Bk)
-    ref = np.zeros((7, 7), dtype=object)
-    ref[...] = Fraction(0)
-    entries = [[[Fraction(float(B[i, j])) for j in range(6)] for i in range(6)]
-               for B in (B0, Bs, Bk)]
-    for perm in itertools.permutations(range(6)):
-        inv = sum(perm[a] > perm[b] for a in range(6) for b in range(a + 1, 6))
-        poly = {(0, 0): Fraction(-1 if inv % 2 else 1)}
-        for i, j in enumerate(perm):
-            new = {}
-            for (a, b), v in poly.items():
-                for (da, db), t in zip(((0, 0), (1, 0), (0, 1)), range(3)):
-                    w = entries[t][i][j]
-                    if w:
-                        key = (a + da, b + db)
-                        new[key] = new.get(key, Fraction(0)) + v * w
-            poly = new
-        for (a, b), v in poly.items():
-            ref[a, b] += v
-    tol = 64 * float(np.finfo(np.longdouble).eps)
-    ref = ref.astype(float)
+    got = real_det_terms(*captured["B"])
+    ref = _exact_det_terms(*captured["B"])[0].astype(float)
     err = np.abs(got[0] - ref)
-    # (and the last bit of the final rounding to double)
-    assert np.all(err <= tol * got[1] + np.spacing(np.abs(ref))), \
-        (err / got[1]).max()
+    # (plus the last bit of the final rounding to double)
+    bound = (64 * float(np.finfo(np.longdouble).eps) * got[1]
+             + np.spacing(np.abs(ref)))
+    worst = float(np.max(err - bound))
+    assert worst <= 0.0, worst
