@@ -804,9 +804,10 @@ def _det_terms(B0, Bs, Bk):
     exact sums of the blocks' terms to ``~ 1e-19`` of the moduli row, and
     the roots come out 2-4 times closer to mpmath (at p = 2, 3: 2e-15 -
     5e-15) than from the same expansion in double, where a regrouping
-    moves roots near the collisions of large pairs by ~1e-14.  Where
-    ``longdouble`` is double this is that expansion, rounding ``~ 6 eps``
-    of the moduli row.
+    moves roots near the collisions of large pairs by ~1e-14.  Where it is
+    IEEE quad (aarch64 Linux, in software) the sums are closer still and
+    slower; where ``longdouble`` is double this is that expansion,
+    rounding ``~ 6 eps`` of the moduli row.
     """
     # (signed, moduli), sets of used columns, powers of s, powers of kappa
     V = np.zeros((2, 1, 7, 7), dtype=np.longdouble)
