@@ -125,7 +125,9 @@ class Part:
     view: str | None       # tab the part belongs to (None: always visible)
     key: Callable          # Scene -> hashable tuple of what it depends on
     sources: tuple         # names of its ColumnDataSources
-    slow: bool = False     # may take long (numerical BVP): off the IO loop
+    # May take long, so computed off the IO loop (see Scene): why, for the
+    # "Solving..." message (empty: never slow).
+    slow: str = ""
 
 
 # -- keys: what each part depends on ----------------------------------------
@@ -172,22 +174,26 @@ def _slab_key(s):
 
 
 #: The parts of the page: view, key function, source names.
+# Near p = 1 the response spreads over |x| ~ D / c (D ~ 1 / (p - 1)): its
+# wavenumber grid is fine and long, and one depth takes up to seconds.
+_FAR = "near p = 1 the response spreads far: a fine wavenumber grid"
+
 PARTS = {
     "fixed": Part(None, lambda s: _fixed_key(s), ()),
     "phase": Part("phase", lambda s: _fixed_key(s) + _slab_key(s),
                   ("phase_fixed_line", "phase_tangent", "phase_flow",
                    "phase_arrows", "phase_regions", "phase_point",
-                   "phase_slab"), slow=True),
+                   "phase_slab"), slow="numerical boundary-value problem"),
     "spectrum": Part("spectrum", lambda s: _fixed_key(s) + (
         float(s.q_max), s.q_scale), ("spectrum", "spectrum_lowq")),
     "response": Part("response", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.z), s.response_scale), ("response",)),
+        float(s.z), s.response_scale), ("response",), slow=_FAR),
     "map": Part("map", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.map_depth),), ("map_image", "map_contours")),
+        float(s.map_depth),), ("map_image", "map_contours"), slow=_FAR),
     "map_marker": Part("map", lambda s: (float(s.z), float(s.map_depth)),
                        ("map_marker",)),
     "slab": Part("slab", lambda s: _star_key(s) + _slab_key(s), ("slab",),
-                 slow=True),
+                 slow="numerical boundary-value problem"),
 }
 
 #: Source name -> the part that fills it.
@@ -237,12 +243,12 @@ class Scene:
         Returns a context manager within which all renders of one change
         are sent to the browser as one message (``panel.io.hold``).
     background : concurrent.futures.Executor, optional
-        Where *slow* parts (the slab and phase views, whose numerical
-        boundary-value problems can take seconds) are computed.  A slow part
-        that is not done after ``wait`` seconds shows a "solving" message
-        and is rendered when it finishes (through ``defer``), so the server
-        keeps answering meanwhile.  Without an executor everything is
-        computed in line.
+        Where *slow* parts are computed: the slab and phase views, whose
+        numerical boundary-value problems can take seconds, and the response
+        and map, which near p = 1 can too.  A slow part that is not done
+        after ``wait`` seconds shows a "solving" message and is rendered
+        when it finishes (through ``defer``), so the server keeps answering
+        meanwhile.  Without an executor everything is computed in line.
     defer : callable, optional
         ``defer(fn)`` runs ``fn()`` on the server's event loop (with the
         document locked); needed with ``background``.
@@ -302,8 +308,8 @@ class Scene:
                                               self._defer(partial(
                                                   self._finish, n, k, f)))
                         self._render(name, PartData(
-                            message="Solving… (numerical boundary-value "
-                                    "problem; the page stays live)",
+                            message=f"Solving… ({PARTS[name].slow}; the "
+                                    "page stays live)",
                             meta={"busy": True}))
                         continue
                 else:
@@ -719,9 +725,14 @@ class _ResponseEvaluator:
                                               RESPONSE_RTOL, **kw)
         self.force_z = float(self._solver.force_z)
         self.force_x = float(self._solver.force_x)
+        # The response and map parts may run in the session's worker thread
+        # while the other one runs in line (a tab change): the solver's
+        # caches grow as it answers, one caller at a time.
+        self._lock = threading.Lock()
 
     def __call__(self, x, z, fields="all"):
-        return self._solver.evaluate(x, z, fields=fields)
+        with self._lock:
+            return self._solver.evaluate(x, z, fields=fields)
 
     def asymptote(self, x, z):
         """Eq. responselargez with the same total forces (z > 0)."""

@@ -525,8 +525,9 @@ def build(state=None, *, refresh=True):
     state.param.watch(_view_changed, "view")
     doc = pn.state.curdoc
     if doc is not None and doc.session_context is not None:
-        # Slow parts (numerical slab solves) run in this session's worker
-        # thread; their results come back on the event loop.
+        # Slow parts (numerical slab solves, responses near p = 1) run in
+        # this session's worker thread; their results come back on the
+        # event loop.
         pool = ThreadPoolExecutor(max_workers=1,
                                   thread_name_prefix="dfcn-slow")
 

@@ -449,6 +449,40 @@ def test_slow_parts_are_computed_off_the_event_loop(monkeypatch):
     assert sc.current["slab"] is done[0]
 
 
+def test_slow_response_goes_to_the_background(monkeypatch):
+    """Near p = 1 a response can take seconds: it is computed in the
+    worker thread like a slab solve, with its own "solving" message, while
+    the session keeps answering; the map and the response share one solver
+    (locked)."""
+    real = scene_mod._ResponseEvaluator.__call__
+
+    def slow_call(self, x, z, fields="all"):
+        time.sleep(0.4)
+        return real(self, x, z, fields)
+
+    monkeypatch.setattr(scene_mod._ResponseEvaluator, "__call__", slow_call)
+    deferred = []
+    rec = Recorder()
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        sc = Scene(Explorer(view="response"), rec, background=pool,
+                   defer=deferred.append, wait=0.05)
+        sc.refresh()
+        (name, busy), = [(n, d) for n, d in rec.data if n == "response"]
+        assert busy.meta.get("busy") and "near p = 1" in busy.message
+        assert "response" not in sc.current and "fixed" in sc.current
+        sc.state.view = "map"              # the same solver, from the pool
+        deadline = time.monotonic() + 20
+        while len(deferred) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        rec.data.clear()
+        for fn in list(deferred):
+            fn()
+    done = {n: d for n, d in rec.data}
+    assert done["map"].message is None and "map" in sc.current
+    assert sc.current["response"].message is None
+    assert sc.current["response"].sources["response"]["szz"].size == scene_mod.N_X
+
+
 def test_fast_slow_parts_render_in_line():
     deferred = []
     rec = Recorder()
