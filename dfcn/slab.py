@@ -1583,8 +1583,8 @@ def _bvp(base, zz):
 
     if zero:
         message = "no chains enter: P = 0"
-    evaluate = _Collocated(sysm, None if zero else res.sol, d,
-                           0.5 * d if zsym else None, zm)
+    half, perm = (length, zm) if zsym else (None, None)
+    evaluate = _Collocated(sysm, None if zero else res.sol, d, half, perm)
     mesh = np.concatenate([res.x, d - res.x]) if zsym else res.x
     # Default grid: the adaptive mesh (clustered where the profile varies),
     # thinned to at most ~2000 nodes, plus 201 uniform points.

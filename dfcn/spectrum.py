@@ -737,7 +737,6 @@ def _normalise(vec):
 # Fast path: the characteristic polynomial, continuation in q, Newton
 # --------------------------------------------------------------------------
 
-
 _IPOW = 1j ** np.arange(7)
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels
@@ -1603,7 +1602,6 @@ def _decaying(w, q, m):
     key_re = np.where(neg, w.real, np.inf)
     order = np.lexsort((w.imag, key_re), axis=-1)[:, :m]
     return np.take_along_axis(w, order, axis=1), order
-
 
 
 #: Right-hand side of the inverse iteration: generic (no symmetry of the

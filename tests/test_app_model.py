@@ -409,6 +409,17 @@ def test_csv_of_the_map_is_long_format():
 
 # -- slow parts in the background ---------------------------------------------
 
+def _run_deferred(deferred, rec, count, *, timeout):
+    """Wait until ``count`` background results have been handed to
+    ``defer``, then run them (as the event loop would), recording afresh."""
+    deadline = time.monotonic() + timeout
+    while len(deferred) < count and time.monotonic() < deadline:
+        time.sleep(0.02)
+    rec.data.clear()
+    for fn in list(deferred):
+        fn()
+
+
 def test_slow_parts_are_computed_off_the_event_loop(monkeypatch):
     real = scene_mod._lookup
     started = []
@@ -436,12 +447,7 @@ def test_slow_parts_are_computed_off_the_event_loop(monkeypatch):
         # superseded before it starts and never computed.
         sc.state.slab_depth = 5.0
         sc.state.slab_depth = 7.0
-        deadline = time.monotonic() + 10
-        while len(deferred) < 3 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        rec.data.clear()
-        for fn in list(deferred):
-            fn()
+        _run_deferred(deferred, rec, 3, timeout=10)
     assert started == [10.0, 7.0]
     done = [d for n, d in rec.data if n == "slab"]
     assert len(done) == 1 and done[0].message is None
@@ -471,12 +477,7 @@ def test_slow_response_goes_to_the_background(monkeypatch):
         assert busy.meta.get("busy") and "near p = 1" in busy.message
         assert "response" not in sc.current and "fixed" in sc.current
         sc.state.view = "map"              # the same solver, from the pool
-        deadline = time.monotonic() + 20
-        while len(deferred) < 2 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        rec.data.clear()
-        for fn in list(deferred):
-            fn()
+        _run_deferred(deferred, rec, 2, timeout=20)
     done = {n: d for n, d in rec.data}
     assert done["map"].message is None and "map" in sc.current
     assert sc.current["response"].message is None
