@@ -125,9 +125,10 @@ class Part:
     view: str | None       # tab the part belongs to (None: always visible)
     key: Callable          # Scene -> hashable tuple of what it depends on
     sources: tuple         # names of its ColumnDataSources
-    # May take long, so computed off the IO loop (see Scene): why, for the
-    # "Solving..." message (empty: never slow).
-    slow: str = ""
+    # Scene -> why computing the part may take long now ("" if it will not),
+    # for the "Solving..." message; such a part is computed off the IO loop
+    # (see Scene).  None: never slow.
+    slow: Callable | None = None
 
 
 # -- keys: what each part depends on ----------------------------------------
@@ -173,27 +174,43 @@ def _slab_key(s):
             tuple((n, bcs[n]) for n in faces[1]), float(s.slab_depth))
 
 
+def _bvp(scene):
+    return "numerical boundary-value problem"
+
+
+#: Above this diffusion constant D (Eq. kab; p <~ 1.07 on the horizontal
+#: line) a response may take long: it spreads over |x| ~ D / c and its
+#: wavenumber grid is fine and long (the map at D ~ 10: 0.1 s, D ~ 600:
+#: seconds).  Below it, it is computed in line: through the worker thread
+#: every update costs a thread hand-over, which adds 15-25% to the latency
+#: of 20 concurrent sessions.
+_FAR_D = 8.0
+
+
+def _far(scene):
+    if scene.spread()[1] <= _FAR_D:
+        return ""
+    return "near p = 1 the response spreads far: a fine wavenumber grid"
+
+
 #: The parts of the page: view, key function, source names.
-# Near p = 1 the response spreads over |x| ~ D / c (D ~ 1 / (p - 1)): its
-# wavenumber grid is fine and long, and one depth takes up to seconds.
-_FAR = "near p = 1 the response spreads far: a fine wavenumber grid"
 
 PARTS = {
     "fixed": Part(None, lambda s: _fixed_key(s), ()),
     "phase": Part("phase", lambda s: _fixed_key(s) + _slab_key(s),
                   ("phase_fixed_line", "phase_tangent", "phase_flow",
                    "phase_arrows", "phase_regions", "phase_point",
-                   "phase_slab"), slow="numerical boundary-value problem"),
+                   "phase_slab"), slow=_bvp),
     "spectrum": Part("spectrum", lambda s: _fixed_key(s) + (
         float(s.q_max), s.q_scale), ("spectrum", "spectrum_lowq")),
     "response": Part("response", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.z), s.response_scale), ("response",), slow=_FAR),
+        float(s.z), s.response_scale), ("response",), slow=_far),
     "map": Part("map", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.map_depth),), ("map_image", "map_contours"), slow=_FAR),
+        float(s.map_depth),), ("map_image", "map_contours"), slow=_far),
     "map_marker": Part("map", lambda s: (float(s.z), float(s.map_depth)),
                        ("map_marker",)),
     "slab": Part("slab", lambda s: _star_key(s) + _slab_key(s), ("slab",),
-                 slow="numerical boundary-value problem"),
+                 slow=_bvp),
 }
 
 #: Source name -> the part that fills it.
@@ -245,7 +262,7 @@ class Scene:
     background : concurrent.futures.Executor, optional
         Where *slow* parts are computed: the slab and phase views, whose
         numerical boundary-value problems can take seconds, and the response
-        and map, which near p = 1 can too.  A slow part that is not done
+        and map near p = 1, which can too (``_FAR_D``).  A slow part that is not done
         after ``wait`` seconds shows a "solving" message and is rendered
         when it finishes (through ``defer``), so the server keeps answering
         meanwhile.  Without an executor everything is computed in line.
@@ -298,7 +315,9 @@ class Scene:
         with self._hold():
             for name, key in todo:
                 self._keys[name] = key
-                if PARTS[name].slow and self._pool is not None:
+                slow = PARTS[name].slow
+                why = slow(self) if slow and self._pool is not None else ""
+                if why:
                     fut = self._pool.submit(self._compute_if_current, name,
                                             key)
                     try:
@@ -308,8 +327,8 @@ class Scene:
                                               self._defer(partial(
                                                   self._finish, n, k, f)))
                         self._render(name, PartData(
-                            message=f"Solving… ({PARTS[name].slow}; the "
-                                    "page stays live)",
+                            message=f"Solving… ({why}; the page stays "
+                                    "live)",
                             meta={"busy": True}))
                         continue
                 else:

@@ -459,7 +459,8 @@ def test_slow_response_goes_to_the_background(monkeypatch):
     """Near p = 1 a response can take seconds: it is computed in the
     worker thread like a slab solve, with its own "solving" message, while
     the session keeps answering; the map and the response share one solver
-    (locked)."""
+    (locked).  Away from p = 1 it is computed in line even when slow (no
+    thread hand-over per update)."""
     real = scene_mod._ResponseEvaluator.__call__
 
     def slow_call(self, x, z, fields="all"):
@@ -472,16 +473,20 @@ def test_slow_response_goes_to_the_background(monkeypatch):
     with ThreadPoolExecutor(max_workers=1) as pool:
         sc = Scene(Explorer(view="response"), rec, background=pool,
                    defer=deferred.append, wait=0.05)
-        sc.refresh()
+        sc.refresh()                       # p = 3: D = 0.26, in line
+        assert deferred == [] and sc.current["response"].message is None
+        rec.data.clear()
+        sc.state.p = 1.05                  # D = 11.8
         (name, busy), = [(n, d) for n, d in rec.data if n == "response"]
         assert busy.meta.get("busy") and "near p = 1" in busy.message
-        assert "response" not in sc.current and "fixed" in sc.current
+        assert sc.current["response"].message is None       # still p = 3's
         sc.state.view = "map"              # the same solver, from the pool
         _run_deferred(deferred, rec, 2, timeout=20)
     done = {n: d for n, d in rec.data}
     assert done["map"].message is None and "map" in sc.current
-    assert sc.current["response"].message is None
-    assert sc.current["response"].sources["response"]["szz"].size == scene_mod.N_X
+    assert sc.current["response"] is done["response"]
+    assert done["response"].message is None
+    assert done["response"].sources["response"]["szz"].size == scene_mod.N_X
 
 
 def test_fast_slow_parts_render_in_line():
