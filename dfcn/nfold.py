@@ -80,6 +80,8 @@ Findings (each is checked in ``tests/test_nfold.py``)
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 import numbers
 
@@ -606,6 +608,40 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     return _solve_slab(nfold_modes(star), depth, top, bottom)
 
 
+#: Largest number of points of a depth scan (work and memory bounded).
+_SCAN_MAX = 1_000_000
+#: Largest slab thickness scanned (splitting lengths).
+_DEPTH_MAX = 1e6
+
+
+def _scan_range(max_depth, step):
+    """Checked ``max_depth`` and ``step`` of a depth scan."""
+    max_depth = real_scalar("max_depth", max_depth, low=0.0, high=_DEPTH_MAX,
+                            low_open=True,
+                            allowed=f"in (0, {_DEPTH_MAX:g}] (splitting "
+                                    "lengths)")
+    step = real_scalar("step", step, low=0.0, low_open=True,
+                       allowed=">= max_depth / 1e6 and > 0")
+    if max_depth / step > _SCAN_MAX:
+        raise ValueError(f"step must be >= max_depth / {_SCAN_MAX:g} = "
+                         f"{max_depth / _SCAN_MAX:g} (at most {_SCAN_MAX:g} "
+                         f"scan points); got step = {step!r}")
+    return max_depth, step
+
+
+def _scan(max_depth, step, size):
+    """The depths ``step, 2 step, ...`` up to ``max_depth`` (as
+    ``np.arange(step, max_depth + step / 2, step)``, and ``max_depth``
+    itself if that is empty), in chunks of about ``size``."""
+    n = math.ceil((max_depth + step / 2 - step) / step)
+    if n <= 0:
+        yield np.array([max_depth])
+        return
+    for chunk in np.array_split(np.arange(n), max(1, n // size)):
+        yield step + chunk * step
+
+
+
 def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
     """The smallest slab thickness at which the linear slab problem is singular.
 
@@ -627,17 +663,15 @@ def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
         "persistence length" beyond which the linear theory fails.
     """
     star = _as_nfold(star, splittings)
-    max_depth = real_scalar("max_depth", max_depth, low=0.0, low_open=True)
-    step = real_scalar("step", step, low=0.0, low_open=True)
+    max_depth, step = _scan_range(max_depth, step)
     modes = nfold_modes(star)
 
     def det(d):
         # Real up to rounding: the basis is real or closed under conjugation.
         return np.linalg.det(_boundary_matrices(modes, d)).real
 
-    grid = np.arange(step, max_depth + step / 2, step)
     prev = None
-    for chunk in np.array_split(grid, max(1, grid.size // 256)):
+    for chunk in _scan(max_depth, step, 256):
         d = chunk if prev is None else np.concatenate([[prev[0]], chunk])
         vals = det(d) if prev is None else np.concatenate([[prev[1]], det(chunk)])
         idx = np.flatnonzero(np.sign(vals[1:]) != np.sign(vals[:-1]))
@@ -702,15 +736,14 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
     if not (np.any(top > 0) or np.any(bottom > 0)):
         raise ValueError("top and bottom loads must not all vanish (the "
                          "zero solution is never negative)")
-    max_depth = real_scalar("max_depth", max_depth, low=0.0, low_open=True)
-    step = real_scalar("step", step, low=0.0, low_open=True)
+    max_depth, step = _scan_range(max_depth, step)
     xtol = real_scalar("xtol", xtol, low=0.0, low_open=True)
     modes = nfold_modes(star)
     if _has_negative(modes, xtol, top, bottom):
         return 0.0
     lo = xtol
     hi = None
-    for d in np.arange(step, max_depth + step / 2, step):
+    for d in (d for chunk in _scan(max_depth, step, 256) for d in chunk):
         if _has_negative(modes, d, top, bottom):
             hi = d
             break

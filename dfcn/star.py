@@ -13,9 +13,12 @@ The star directions are ``theta_n = n pi/3 + phi``:
 * ``"horizontal"``: ``phi = -pi/6``, i.e. ``theta_n = (n - 1/2) pi/3``; P1
   points down-right, P2 horizontally right, P3 up-right (Fig. stars(a)).
 * ``"vertical"``: ``phi = 0``; P0 points straight down (Fig. stars(b)).
-* a float ``phi`` in ``[-pi/6, 0]``: any orientation in between.  Every other
-  angle is equivalent to one of these up to relabelling and the reflection
-  ``x -> -x``.
+* a float ``phi`` in ``[-pi/6, 0]``: any orientation in between.
+* any other finite angle: the same six directions as a star of the range
+  above, up to relabelling the directions (``phi -> phi + pi/3``) and, for
+  ``phi`` in ``(0, pi/6)`` modulo ``pi/3``, the reflection ``x -> -x``.
+  :class:`Star` reduces it to that canonical star and records how
+  (``Star.relabel``, ``Star.mirrored``).
 
 The equation (Eq. discretemaster) for the densities ``P_n`` is
 
@@ -27,17 +30,48 @@ indices modulo 6, and is the same for every orientation of the star.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from ._checks import real_scalar
+from ._checks import flag, real_scalar
 
 __all__ = ["Star", "boltzmann", "boltzmann_jacobian", "stress", "Stress",
            "as_star"]
 
 _PHI = {"horizontal": -np.pi / 6, "vertical": 0.0}
+#: Components of the unit vectors below this are set to exact zeros.
 _TINY = 1e-14
+#: Angles this close to the horizontal or vertical orientation are snapped.
+_SNAP = 1e-12
+#: pi/3 as the sum of two doubles (Cody-Waite): the reduction modulo pi/3
+#: of an angle in (-pi, pi] is then exact to within an ulp of the result.
+_PI3_HI = np.pi / 3
+_PI3_LO = 1.148364282799222e-16
+
+
+def _canonical(angle):
+    """``(phi, turns, mirrored)`` of the star at the finite ``angle``.
+
+    ``theta_n = n pi/3 + angle`` is the direction ``c_n`` of the star at
+    ``phi`` in ``[-pi/6, 0]``, mirrored (``theta -> -theta``) if
+    ``mirrored``, with ``c_n = n + turns`` (``-(n + turns)`` if mirrored)
+    modulo 6.
+    """
+    if -np.pi / 6 - _SNAP <= angle <= _SNAP:
+        return angle, 0, False
+    r = angle
+    if abs(r) > np.pi:
+        # sin and cos reduce their argument exactly.
+        r = math.atan2(math.sin(r), math.cos(r))
+    turns = math.floor((r + np.pi / 6) / _PI3_HI)
+    psi = (r - turns * _PI3_HI) - turns * _PI3_LO
+    if psi >= np.pi / 6 - _SNAP:            # rounding at the upper edge
+        turns, psi = turns + 1, psi - _PI3_HI - _PI3_LO
+    if psi > _SNAP:
+        return -psi, turns, True
+    return psi, turns, False
 
 
 class Star:
@@ -46,13 +80,30 @@ class Star:
     Parameters
     ----------
     orientation : {"horizontal", "vertical"} or float
-        The named orientations of the paper, or the rotation ``phi`` (radians,
-        in ``[-pi/6, 0]``) of ``theta_n = n pi/3 + phi``.
+        The named orientations of the paper, or any finite rotation angle
+        ``phi`` (radians) of ``theta_n = n pi/3 + phi``.  Angles outside
+        ``[-pi/6, 0]`` are reduced to the equivalent star in that range (see
+        ``relabel`` and ``mirrored``); angles within 1e-12 of the horizontal
+        or vertical orientation are snapped to it.
 
     Attributes
     ----------
     phi : float
-        Rotation angle; ``-pi/6`` is horizontal and ``0`` vertical.
+        Rotation angle of the canonical star, in ``[-pi/6, 0]``; ``-pi/6`` is
+        horizontal and ``0`` vertical.  Every solver works on this star, and
+        the direction index ``n`` of every result (``P[n]``, ``top``, ...)
+        is its direction ``theta_n = n pi/3 + phi``.
+    angle : float
+        The angle as given (``phi`` for the named orientations).
+    relabel : tuple of int
+        ``relabel[n]`` is the canonical direction that the given star's
+        direction ``n`` (``n pi/3 + angle``) coincides with (or mirrors):
+        ``P[list(star.relabel)]`` gives densities in the given labelling.
+    mirrored : bool
+        Whether the given star is the mirror image (``x -> -x``) of the
+        canonical one (``angle`` in ``(0, pi/6)`` modulo ``pi/3``); its
+        fields are then the canonical ones at ``-x``, its spectrum
+        ``kappa(q)`` the canonical one at ``-q``.
     name : str
         ``"horizontal"``, ``"vertical"`` or ``"phi=<value>"``.
     theta : ndarray, shape (6,)
@@ -69,29 +120,50 @@ class Star:
     stress_weights : ndarray, shape (3, 6)
         Rows ``vz^2, vx^2, vx vz``: the weights of Eq. stresstensor
         (``sigma = stress_weights @ P``, see :func:`stress`).
+
+    Notes
+    -----
+    Two stars are equal when their canonical stars are (they give the same
+    results): ``Star(0.2) == Star(-0.2)``, although the first is the mirror
+    image of the second.
+
+    Examples
+    --------
+    >>> Star("vertical").top
+    (0, 1, 5)
+    >>> s = Star(0.2)              # the mirror image of Star(-0.2)
+    >>> round(s.phi, 12), s.mirrored, s.relabel
+    (-0.2, True, (0, 5, 4, 3, 2, 1))
+    >>> t = Star(-0.2 + np.pi / 3)  # Star(-0.2), directions relabelled
+    >>> round(t.phi, 12), t.mirrored, t.relabel
+    (-0.2, False, (1, 2, 3, 4, 5, 0))
     """
 
-    __slots__ = ("phi", "name", "theta", "vz", "vx", "top", "bottom",
-                 "lateral", "symmetric", "mirror", "stress_weights")
+    __slots__ = ("phi", "angle", "relabel", "mirrored", "name", "theta",
+                 "vz", "vx", "top", "bottom", "lateral", "symmetric",
+                 "mirror", "stress_weights")
 
     def __init__(self, orientation="horizontal"):
         if isinstance(orientation, Star):
-            orientation = orientation.phi
+            orientation = (orientation.name if orientation.name in _PHI
+                           and orientation.angle == orientation.phi
+                           else orientation.angle)
         if isinstance(orientation, str):
             key = orientation.strip().lower()
             if key not in _PHI:
                 raise ValueError(
-                    "orientation must be 'horizontal', 'vertical' or an angle "
-                    f"phi in [-pi/6, 0] radians; got {orientation!r}")
-            phi = _PHI[key]
+                    "orientation must be 'horizontal', 'vertical' or a "
+                    f"finite angle phi in radians; got {orientation!r}")
+            angle = phi = _PHI[key]
+            turns, mirrored = 0, False
         else:
-            phi = real_scalar("orientation", orientation,
-                              low=-np.pi / 6 - 1e-12, high=1e-12,
-                              allowed="an angle phi in [-pi/6, 0] radians "
-                                      "(or 'horizontal' / 'vertical')")
-            if abs(phi + np.pi / 6) < 1e-12:
+            angle = real_scalar("orientation", orientation,
+                                allowed="(a finite angle phi in radians, or "
+                                        "'horizontal' / 'vertical')")
+            phi, turns, mirrored = _canonical(angle)
+            if abs(phi + np.pi / 6) <= _SNAP:
                 phi = _PHI["horizontal"]
-            elif abs(phi) < 1e-12:
+            elif abs(phi) <= _SNAP:
                 phi = 0.0
         if phi == _PHI["horizontal"]:
             name = "horizontal"
@@ -99,6 +171,8 @@ class Star:
             name = "vertical"
         else:
             name = f"phi={phi:.12g}"
+        sign = -1 if mirrored else 1
+        relabel = tuple(int(sign * (n + turns)) % 6 for n in range(6))
         theta = np.arange(6) * np.pi / 3 + phi
         vz = np.cos(theta)
         vx = np.sin(theta)
@@ -108,6 +182,9 @@ class Star:
         for arr in (theta, vz, vx, weights):
             arr.flags.writeable = False
         object.__setattr__(self, "phi", float(phi))
+        object.__setattr__(self, "angle", float(angle))
+        object.__setattr__(self, "relabel", relabel)
+        object.__setattr__(self, "mirrored", bool(mirrored))
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "theta", theta)
         object.__setattr__(self, "vz", vz)
@@ -132,7 +209,13 @@ class Star:
 
     def __reduce__(self):
         # pickle / copy rebuild it from its orientation (it is immutable)
-        return (Star, (self.name if self.symmetric else self.phi,))
+        return (Star, (self._given(),))
+
+    def _given(self):
+        """What was given: the name, or the angle."""
+        if self.symmetric and self.angle == self.phi:
+            return self.name
+        return self.angle
 
     def __eq__(self, other):
         return isinstance(other, Star) and other.phi == self.phi
@@ -141,9 +224,7 @@ class Star:
         return hash(("Star", self.phi))
 
     def __repr__(self):
-        if self.name in ("horizontal", "vertical"):
-            return f"Star({self.name!r})"
-        return f"Star({self.phi!r})"
+        return f"Star({self._given()!r})"
 
     @property
     def is_horizontal(self):
@@ -212,6 +293,7 @@ def boltzmann(P, *, fusion=True):
     left-hand side ``v_n . grad`` depends on it.  Splitting and fusion conserve
     momentum, so ``sum_n v_n R_n(P) = 0`` identically (force balance).
     """
+    fusion = flag("fusion", fusion)
     P = _densities(P)
     p1, m1, p2, m2 = _shifts(P)
     R = p1 + m1 - P
@@ -235,6 +317,7 @@ def boltzmann_jacobian(P, *, fusion=True):
     ndarray, shape (6, 6, ...)
         ``J[n, m] = dR_n / dP_m``.
     """
+    fusion = flag("fusion", fusion)
     P = _densities(P)
     J = np.zeros((6, 6) + P.shape[1:])
     n = np.arange(6)

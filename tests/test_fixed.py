@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from dfcn import Star, boltzmann, fixed_point, fixed_set_tangent, poisson_ratios, stress
+from dfcn import (Star, boltzmann, fixed_point, fixed_set_tangent, poisson_ratios,
+                  spectrum, stress)
 
 P_GRID = np.geomspace(1.0, 1e3, 25)
 
@@ -144,16 +145,73 @@ def test_tangent_is_in_the_null_space():
         assert abs(stress(st, t).sigma_xz) < 1e-12 * stress(st, t).sigma_zz
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(p=0.0), "p"), (dict(p=-1.0), "p"), (dict(p=np.nan), "p"),
-    (dict(p=np.inf), "p"), (dict(p="3"), "p"), (dict(p=1e305), "e\\^"),
-    (dict(anisotropy=-1.0), "anisotropy"), (dict(anisotropy=np.nan), "anisotropy"),
-    (dict(anisotropy=1.0, tilt=np.inf), "tilt"), (dict(p=2.0, anisotropy=1.0), "either"),
-    ({}, "needs"),
+_P_RANGE = "> 0 (P1 on the unsheared fixed line)"
+_ARGUMENTS = ("give either p (> 0: P1 on the unsheared fixed line) or "
+              "anisotropy (>= 0, optionally with tilt in radians), not both; "
+              "tilt only with anisotropy")
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(p=0.0), f"p must be {_P_RANGE}; got 0.0"),
+    (dict(p=-1.0), f"p must be {_P_RANGE}; got -1.0"),
+    (dict(p=np.nan), f"p must be finite {_P_RANGE}; got nan"),
+    (dict(p=np.inf), f"p must be finite {_P_RANGE}; got inf"),
+    (dict(p=10 ** 400), f"p must be finite {_P_RANGE}; got an integer of "
+                        "401 digits"),
+    (dict(p=1e305), "p must keep the fixed point's densities within e^-700 "
+                    ".. e^700 (|ln p| <= 700 for the horizontal star); got "
+                    "A = 810.9328551960003"),
+    (dict(anisotropy=-1.0), "anisotropy must be >= 0; got -1.0"),
+    (dict(anisotropy=np.nan), "anisotropy must be finite >= 0; got nan"),
+    (dict(anisotropy=-10 ** 400), "anisotropy must be finite >= 0; got an "
+                                  "integer of 401 digits"),
+    (dict(anisotropy=1.0, tilt=np.inf), "tilt must be finite (any finite "
+                                        "value); got inf"),
+    (dict(p=2.0, anisotropy=1.0), _ARGUMENTS),
+    (dict(p=2.0, tilt=0.1), _ARGUMENTS),
+    ({}, _ARGUMENTS),
 ])
-def test_bad_input(kwargs, match):
-    with pytest.raises(ValueError, match=match):
+def test_bad_input_message_names_parameter_and_range(kwargs, message):
+    for call in (lambda: fixed_point("horizontal", **kwargs),
+                 lambda: spectrum("horizontal", q=[1.0], **kwargs)):
+        with pytest.raises(ValueError) as info:
+            call()
+        assert str(info.value) == message
+
+
+@pytest.mark.parametrize("kwargs", [dict(p="3"), dict(p=3j), dict(p=[3.0]),
+                                    dict(p=True), dict(anisotropy="x"),
+                                    dict(anisotropy=1.0, tilt="0")])
+def test_wrong_type_is_a_type_error(kwargs):
+    (name, value), = [(k, v) for k, v in kwargs.items()
+                      if not isinstance(v, float)]
+    rng = {"p": "> 0 (P1 on the unsheared fixed line)", "anisotropy": ">= 0",
+           "tilt": "(any finite value)"}[name]
+    with pytest.raises(TypeError) as info:
         fixed_point("horizontal", **kwargs)
+    assert str(info.value) == f"{name} must be a real number {rng}; got {value!r}"
+    # (also a ValueError, as every rejected input)
+    assert isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("tilt", [1e15, -3e12, 7.5, 1e300])
+def test_any_finite_tilt_is_an_exact_fixed_point(tilt):
+    """A huge tilt is the same direction as its exact remainder modulo 2 pi
+    (a float reduction would be off by ~ tilt * 1e-16 and the densities no
+    longer a fixed point)."""
+    fp = fixed_point("horizontal", anisotropy=1.0, tilt=tilt)
+    assert -np.pi < fp.tilt <= np.pi
+    mp.mp.dps = 40
+    ref = mp.atan2(mp.sin(mp.mpf(tilt)), mp.cos(mp.mpf(tilt)))
+    assert abs(fp.tilt - float(ref)) < 1e-15
+    assert np.abs(boltzmann(fp.P)).max() < 1e-14 * fp.P.max()
+
+
+def test_fixed_set_tangent_needs_a_fixed_point():
+    with pytest.raises(TypeError) as info:
+        fixed_set_tangent(None)
+    assert str(info.value) == ("fp must be a FixedPoint (see "
+                               "dfcn.fixed_point); got NoneType")
 
 
 # ---------------------------------------------------------------- regressions
@@ -175,15 +233,16 @@ def test_out_of_range_p_raises_before_overflow(star, p):
 
 def test_poisson_ratios_refuses_p_and_anisotropy_together():
     """Regression: poisson_ratios(star, p, anisotropy=A) silently ignored p."""
-    with pytest.raises(ValueError, match="either p"):
+    with pytest.raises(ValueError) as info:
         poisson_ratios("horizontal", 2.0, anisotropy=1.0)
+    assert str(info.value) == _ARGUMENTS
 
 
 def test_zero_dimensional_arrays_are_scalars():
     fp = fixed_point("horizontal", np.array(3.0))
     assert fp.P[1] == 3.0
     assert fixed_point("vertical", anisotropy=np.array(1)).anisotropy == 1.0
-    with pytest.raises(ValueError, match="p must be a real number"):
+    with pytest.raises(TypeError, match=r"^p must be a real number > 0 "):
         fixed_point("horizontal", np.array([3.0]))
 
 

@@ -6,8 +6,6 @@ matrix of Eq. linearh, built from the exact fixed point with the horizontal
 rows eliminated in mpmath.
 """
 
-import importlib
-
 import mpmath as mp
 import numpy as np
 import pytest
@@ -15,13 +13,17 @@ import pytest
 import dfcn
 from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.linear import fourier_operator
-from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
-                           _sort_rows, decaying_modes, low_q,
+from dfcn import _charpoly, _deflation, _polyroots
+from dfcn import spectrum as spectrum_module
+from dfcn.spectrum import (DecayingModes, LowQ, decaying_modes, low_q,
                            spectrum)
 from dfcn.star import Star
 from _mpjac import mp_jacobian
 
-spectrum_module = importlib.import_module("dfcn.spectrum")
+# The accurate path (batched eig + structured polishing), the reference the
+# fast path is compared with.
+_roots, _sort_rows = _deflation._roots, _deflation._sort_rows
+_bivariate = _charpoly._bivariate
 
 DPS = 40
 P_GRID = [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3]
@@ -729,11 +731,11 @@ def test_quartic_seeds_random_polynomials():
                                roots[2, :100].real + 0j,
                                roots[3, :100].real + 0j])
     e = np.stack([np.poly(r)[::-1][:4] for r in roots.T], axis=1)
-    z = spectrum_module._quartic(e)
-    it = spectrum_module._newton(e, z, blind=2, extra=6)
+    z = _polyroots._quartic(e)
+    it = _polyroots._newton(e, z, blind=2, extra=6)
     habs = np.abs(e)
     habs = np.concatenate([habs, np.ones((1, habs.shape[1]))])
-    _, _, ok = spectrum_module._trusted(e, habs, it)
+    _, _, ok = _polyroots._trusted(e, habs, it)
     z = it.z
     assert ok.mean() > 0.99
     for j in np.flatnonzero(ok):
@@ -763,12 +765,12 @@ def test_newton_one_step_acceptance(k):
     habs = np.concatenate([np.abs(e), np.ones((1, e.shape[1]))])
     for delta, passes in ((1e-10, True), (1e-6, False)):
         seed = roots * (1 + delta * np.exp(2j * np.pi * rng.random(roots.shape)))
-        it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+        it = _polyroots._newton(e, seed.copy(), blind=1, extra=0)
         if not passes:
             assert not it.ok.any()
             continue
         assert it.ok.mean() > 0.95
-        good, trusted, _ = spectrum_module._trusted(e, habs, it)
+        good, trusted, _ = _polyroots._trusted(e, habs, it)
         sel = it.ok & trusted
         assert sel.mean() > 0.9
         # rounding bound b of each root, as in _trusted
@@ -796,11 +798,11 @@ def test_newton_one_step_threshold(k):
     roots = np.array([[complex(r) for r in col] for col in exact]).T
     edge = np.sqrt(_EPS / (4 * k * (k - 1)))
     phase = np.exp(2j * np.pi * rng.random(roots.shape))
-    far = spectrum_module._newton(e, roots * (1 + 1.2 * edge * phase),
+    far = _polyroots._newton(e, roots * (1 + 1.2 * edge * phase),
                                   blind=1, extra=0)
     assert not far.ok.any()
     seed = roots * (1 + 0.99 * edge * phase)
-    it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+    it = _polyroots._newton(e, seed.copy(), blind=1, extra=0)
     assert it.ok.all()
     az = np.abs(it.z)
     b = _EPS * sum(habs[j] * az ** j for j in range(k + 1)) / (
@@ -836,29 +838,29 @@ def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
     za, ma = f(qa)
     zb, mb = (np.take_along_axis(v, perm, axis=0) for v in f(qa + h))
     zt = f(qa + 0.3 * h)[0]
-    coef, valid = spectrum_module._hermite(za, ma, zb, mb, h)
+    coef, valid = _polyroots._hermite(za, ma, zb, mb, h)
     assert valid.all()
     seed = np.polynomial.polynomial.polyval(0.3, coef)   # coef (4, k, m)
     err = np.max(np.abs(seed - zt) / np.abs(zt))
     assert err < 1e-6
     # ... O(h^4): a tenth of the width, 1e-4 of the error
-    coef, _ = spectrum_module._hermite(za, ma, *(np.take_along_axis(
+    coef, _ = _polyroots._hermite(za, ma, *(np.take_along_axis(
         v, perm, axis=0) for v in f(qa + 0.1 * h)), 0.1 * h)
     zt = f(qa + 0.03 * h)[0]
     seed = np.polynomial.polynomial.polyval(0.3, coef)
     assert np.max(np.abs(seed - zt) / np.abs(zt)) < 3e-4 * err
     zb2 = zb.copy()
     zb2[1] = zb2[0] + 1e-9 * np.abs(zb2[0])
-    _, valid = spectrum_module._hermite(za, ma, zb2, mb, h)
+    _, valid = _polyroots._hermite(za, ma, zb2, mb, h)
     assert not valid.any()
     # Two predictions clearly nearest the same root (each 16 times nearer
     # it than any other): refused by the permutation check.
     za3 = np.array([[0.0], [1.0], [10.0], [20.0]]) + 0j
     zb3 = np.array([[0.5], [100.0], [10.0], [20.0]]) + 0j
     zero = np.zeros_like(za3)
-    _, valid = spectrum_module._hermite(za3, zero, zb3, zero, np.ones(1))
+    _, valid = _polyroots._hermite(za3, zero, zb3, zero, np.ones(1))
     assert not valid.any()
-    _, valid = spectrum_module._hermite(za3, zero, za3[::-1], zero, np.ones(1))
+    _, valid = _polyroots._hermite(za3, zero, za3[::-1], zero, np.ones(1))
     assert valid.all()
 
 
@@ -885,17 +887,17 @@ def test_continuation_strides():
     for q in (np.geomspace(1e-3, 1e3, 10_000), np.linspace(0.01, 10, 3000),
               np.geomspace(1e-3, 1e3, 129), np.logspace(-8, 3, 3000),
               np.full(5000, 2.0), np.geomspace(1e-3, 1e3, 100)):
-        st = spectrum_module._strides(q)
+        st = _polyroots._strides(q)
         assert st[-1] == 1
         assert all(a % b == 0 and 1 < a // b <= 16 for a, b in zip(st, st[1:]))
         s = st[0]
-        if q.size <= spectrum_module._ANCHOR_ALL:
+        if q.size <= _polyroots._ANCHOR_ALL:
             assert st == [1]
             continue
         lo, hi = q[:-1:s], q[np.minimum(np.arange(s, q.size - 1 + s, s),
                                          q.size - 1)]
         assert np.all(hi - lo <= 0.5 * np.maximum(lo, 1.0))
-    assert spectrum_module._strides(np.geomspace(1e-3, 1e3, 10_000)) == \
+    assert _polyroots._strides(np.geomspace(1e-3, 1e3, 10_000)) == \
         [256, 16, 1]
 
 
@@ -918,14 +920,14 @@ def test_fast_path_dense_through_root_collisions(monkeypatch):
     without the retry), 14 rows of the accurate path (23 without the
     companion-matrix retry)."""
     count = dict(horner=0, anchors=0, roots=0)
-    for name, key, size in (("_horner", "horner", lambda a: a[1].shape[1]),
-                            ("_anchors", "anchors", lambda a: a[0].shape[1]),
-                            ("_roots", "roots", lambda a: np.size(a[1]))):
-        def wrapped(*a, _f=getattr(spectrum_module, name), _k=key, _s=size,
-                    **kw):
+    for mod, name, key, size in (
+            (_polyroots, "_horner", "horner", lambda a: a[1].shape[1]),
+            (_polyroots, "_anchors", "anchors", lambda a: a[0].shape[1]),
+            (spectrum_module, "_roots", "roots", lambda a: np.size(a[1]))):
+        def wrapped(*a, _f=getattr(mod, name), _k=key, _s=size, **kw):
             count[_k] += _s(a)
             return _f(*a, **kw)
-        monkeypatch.setattr(spectrum_module, name, wrapped)
+        monkeypatch.setattr(mod, name, wrapped)
     q = np.linspace(1.2, 3.2, 20001)
     fast = spectrum("vertical", 2.0, q)
     monkeypatch.undo()
@@ -1022,7 +1024,7 @@ def test_det_terms_is_the_permutation_expansion():
     determinant at sample points; and for the real blocks of a fixed point
     its coefficients are the exact sums to the expansion's working
     precision (a double expansion misses that by ~1e-16 of the moduli)."""
-    spectrum_mod = importlib.import_module("dfcn.spectrum")
+    spectrum_mod = _charpoly
     rng = np.random.default_rng(7)
     # Small integers over 8: every product and sum of the rational
     # reference is exact, and so are the doubles up to the last grouping.
