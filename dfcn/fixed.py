@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import InputTypeError
 from ._fixedset import FixedPoint, _a_alpha_prime, _tangent_over_A
 from ._resolve import resolve_fixed_point
 
@@ -109,8 +110,8 @@ def fixed_set_tangent(fp):
     array([ 0.866,  0.866,  0.   , -0.866, -0.866,  0.   ])
     """
     if not isinstance(fp, FixedPoint):
-        raise TypeError("fp must be a FixedPoint (see dfcn.fixed_point); "
-                        f"got {type(fp).__name__}")
+        raise InputTypeError("fp must be a FixedPoint (see "
+                             f"dfcn.fixed_point); got {type(fp).__name__}")
     star = fp.star
     c = np.cos(star.theta - fp.tilt)
     s = np.sin(star.theta - fp.tilt)

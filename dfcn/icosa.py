@@ -123,12 +123,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import lru_cache
 from itertools import combinations
-from typing import NamedTuple
 
 import numpy as np
 from scipy.special import exprel
 
-from ._checks import real_array, real_scalar
+from ._checks import InputTypeError, real_array, real_scalar
 
 __all__ = ["IcosaStar", "icosa_star", "icosa_boltzmann",
            "icosa_boltzmann_jacobian", "icosa_stress", "IcosaFixedPoint",
@@ -514,22 +513,39 @@ class IcosaSpectrum:
     azimuth : float
         Direction ``a`` of the wavevector in the ``x-y`` plane.
     M : ndarray, shape (nq, 20, 20), complex
+        The operators ``M0 + q M1`` (a property, formed on access).
     kappa : ndarray, shape (nq, 20), complex
         Eigenvalues, sorted by real part.
     n_decaying : ndarray of int, shape (nq,)
         Number of eigenvalues with ``Re kappa < -1e-12 max |kappa|``.
+    M0, M1 : ndarray, shape (20, 20), complex
+        ``diag(1/s_z) J`` and ``-i diag(n . e_a / s_z)``.
     """
 
     q: np.ndarray
     azimuth: float
-    M: np.ndarray = field(repr=False)
     kappa: np.ndarray = field(repr=False)
     n_decaying: np.ndarray
+    M0: np.ndarray = field(repr=False)
+    M1: np.ndarray = field(repr=False)
+
+    @property
+    def M(self):
+        """``M0 + q M1`` (nq, 20, 20), formed on access."""
+        return self.M0[None] + self.q[:, None, None] * self.M1[None]
+
+
+#: Wavenumbers per batched eigensolve of icosa_spectrum (memory bounded).
+_ICOSA_CHUNK = 4096
+#: Largest |q| of icosa_spectrum: beyond, the O(1) real parts of the
+#: eigenvalues (which decide n_decaying) are below the rounding of ~eps q.
+_ICOSA_Q_MAX = 1e10
 
 
 def _operators(fp, azimuth):
     if not isinstance(fp, IcosaFixedPoint):
-        raise ValueError("fp must be an IcosaFixedPoint (see icosa_fixed_point)")
+        raise InputTypeError("fp must be an IcosaFixedPoint (see "
+                             f"icosa_fixed_point); got {type(fp).__name__}")
     azimuth = real_scalar("azimuth", azimuth)
     st = icosa_star()
     J = icosa_boltzmann_jacobian(fp.P)
@@ -544,7 +560,8 @@ def icosa_spectrum(fp, q, *, azimuth=0.0):
     ----------
     fp : IcosaFixedPoint
     q : array_like
-        Wavenumbers (real).
+        Real wavenumbers, ``|q| <= 1e10`` (scalar or 1-D; any number of
+        them, solved in blocks of 4096).
     azimuth : float, keyword-only
         Direction of the wavevector in the horizontal plane (radians from
         ``+x``).
@@ -566,27 +583,54 @@ def icosa_spectrum(fp, q, *, azimuth=0.0):
     the top.
     """
     azimuth, M0, M1 = _operators(fp, azimuth)
-    q = real_array("q", np.atleast_1d(q))
+    q = real_array("q", q, allowed="(finite real wavenumbers, |q| <= 1e10)")
+    q = q.reshape(1) if q.ndim == 0 else q
     if q.ndim != 1:
-        raise ValueError("q must be a scalar or a 1-d array")
-    M = M0[None] + q[:, None, None] * M1[None]
-    kappa = np.linalg.eigvals(M)
+        raise ValueError("q must be a scalar or a 1-d array of real "
+                         f"wavenumbers; got shape {q.shape}")
+    if np.any(np.abs(q) > _ICOSA_Q_MAX):
+        raise ValueError("q must satisfy |q| <= 1e10 (beyond, the real parts "
+                         "that decide which modes decay are below the "
+                         "rounding of the eigenvalues); got max |q| = "
+                         f"{float(np.abs(q).max())!r}")
+    kappa = np.empty((q.size, M0.shape[0]), dtype=complex)
+    for i in range(0, q.size, _ICOSA_CHUNK):
+        qc = q[i:i + _ICOSA_CHUNK]
+        kappa[i:i + qc.size] = np.linalg.eigvals(
+            M0[None] + qc[:, None, None] * M1[None])
     kappa = np.take_along_axis(kappa, np.argsort(kappa.real, axis=1), axis=1)
     tol = 1e-12 * np.max(np.abs(kappa), axis=1, keepdims=True)
-    return IcosaSpectrum(q=q, azimuth=azimuth, M=M, kappa=kappa,
-                         n_decaying=np.sum(kappa.real < -tol, axis=1))
+    return IcosaSpectrum(q=q, azimuth=azimuth, kappa=kappa,
+                         n_decaying=np.sum(kappa.real < -tol, axis=1),
+                         M0=M0, M1=M1)
 
 
-class IcosaLowQ(NamedTuple):
+@dataclass(frozen=True, eq=False)
+class IcosaLowQ:
     """Low-q form ``kappa_k(q) = c_k q + d_k q^2 + O(q^3)`` of six branches.
 
-    ``c`` (sorted by imaginary part) is purely imaginary away from the
-    isotropic point (propagation at slopes ``Im c``); ``-Re d`` is the
-    broadening ``D`` of each branch.
+    Unpacks as the pair ``c, d = icosa_low_q(fp)``.
+
+    Attributes
+    ----------
+    c : ndarray, shape (6,), complex
+        Sorted by imaginary part; purely imaginary away from the isotropic
+        point (propagation at slopes ``Im c``).
+    d : ndarray, shape (6,), complex
+        ``-Re d`` is the broadening ``D`` of each branch.
     """
 
     c: np.ndarray
     d: np.ndarray
+
+    def __iter__(self):
+        return iter((self.c, self.d))
+
+    def __len__(self):
+        return 2
+
+    def __getitem__(self, index):
+        return (self.c, self.d)[index]
 
 
 def icosa_low_q(fp, *, azimuth=0.0):

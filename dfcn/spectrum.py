@@ -48,7 +48,7 @@ import numpy as np
 from numpy.lib.mixins import NDArrayOperatorsMixin
 
 from ._charpoly import _bivariate_cached, _monic
-from ._checks import real_array
+from ._checks import InputTypeError, flag, real_array
 from ._deflation import (_cache_key, _deflation, _deflation_cached,
                          _null_vectors, _roots, _seed_slow, _sort_rows,
                          _symmetrise_pairs)
@@ -215,8 +215,8 @@ class LowQ:
 
 def _check_fp(fp):
     if not isinstance(fp, FixedPoint):
-        raise TypeError("fp must be a FixedPoint (see dfcn.fixed_point); "
-                        f"got {type(fp).__name__}")
+        raise InputTypeError("fp must be a FixedPoint (see "
+                             f"dfcn.fixed_point); got {type(fp).__name__}")
     return check_conditioning(fp)
 
 
@@ -296,7 +296,7 @@ def _q_array(q):
                          f"real wavenumbers; got shape {q.shape}")
     if np.any(np.abs(q) > _Q_MAX):
         raise ValueError("q must satisfy |q| <= 1e100 (the eigenvalues grow "
-                         f"like q); got max |q| = {np.abs(q).max()!r}")
+                         f"like q); got max |q| = {float(np.abs(q).max())!r}")
     return q
 
 
@@ -407,6 +407,7 @@ def decaying_modes(fp, q, *, polish=True):
     """
     fp = _check_fp(fp)
     q = _q_array(q)
+    polish = flag("polish", polish)
     if np.any(q == 0):
         raise ValueError("q must be nonzero: at q = 0 two modes are neutral "
                          "(kappa = 0, force balance), so no mode set decays")

@@ -6,6 +6,8 @@ matrix of Eq. linearh, built from the exact fixed point with the horizontal
 rows eliminated in mpmath.
 """
 
+import importlib
+
 import mpmath as mp
 import numpy as np
 import pytest
@@ -14,12 +16,13 @@ import dfcn
 from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.linear import fourier_operator
 from dfcn import _charpoly, _deflation, _polyroots
-from dfcn import spectrum as spectrum_module
 from dfcn.spectrum import (DecayingModes, LowQ, decaying_modes, low_q,
                            spectrum)
 from dfcn.star import Star
 from _mpjac import mp_jacobian
 
+# (dfcn.spectrum is the function; the module is reached by importlib.)
+spectrum_module = importlib.import_module("dfcn.spectrum")
 # The accurate path (batched eig + structured polishing), the reference the
 # fast path is compared with.
 _roots, _sort_rows = _deflation._roots, _deflation._sort_rows
@@ -478,40 +481,94 @@ def test_hvspectrum_peak_near_2_5():
 # Input validation
 # --------------------------------------------------------------------------
 
-def test_value_errors():
-    fp = fixed_point("horizontal", 2.0)
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [1.0, np.nan])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [np.inf])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [[1.0, 2.0]])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0)
-    with pytest.raises(ValueError, match="p"):
-        spectrum("horizontal", 0.0, [1.0])
-    with pytest.raises(ValueError, match="p"):
-        spectrum("horizontal", -1.0, [1.0])
-    with pytest.raises(ValueError, match="orientation"):
-        spectrum("diagonal", 2.0, [1.0])
-    with pytest.raises(ValueError, match="orientation"):
-        spectrum(0.5, 2.0, [1.0])
-    with pytest.raises(ValueError, match="p"):
-        low_q("horizontal")
-    with pytest.raises(ValueError, match="anisotropy"):
-        low_q("horizontal", None, anisotropy=-1.0)
-    with pytest.raises(ValueError, match="nonzero"):
-        decaying_modes(fp, [0.0, 1.0])
-    with pytest.raises(ValueError, match="FixedPoint"):
-        decaying_modes("horizontal", [1.0])
-    with pytest.raises(ValueError, match="q"):
-        decaying_modes(fp, ["a"])
+_FP = fixed_point("horizontal", 2.0)
+_Q = "(finite real wavenumbers, |q| <= 1e100)"
 
 
-def test_public_api_exported():
-    assert dfcn.spectrum is spectrum
-    assert dfcn.low_q is low_q
-    assert dfcn.decaying_modes is decaying_modes
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: spectrum("horizontal", 2.0, [1.0, np.nan]), ValueError,
+     f"q must hold finite values only {_Q}"),
+    (lambda: spectrum("horizontal", 2.0, [np.inf]), ValueError,
+     f"q must hold finite values only {_Q}"),
+    (lambda: spectrum("horizontal", 2.0, [[1.0, 2.0]]), ValueError,
+     "q must be a scalar or a 1-dimensional array of real wavenumbers; got "
+     "shape (1, 2)"),
+    (lambda: spectrum("vertical", 2, [[1, 2], [3]]), TypeError,
+     f"q must be an array of real numbers {_Q}; got [[1, 2], [3]]"),
+    (lambda: spectrum("vertical", 2, [1 + 1j]), TypeError,
+     f"q must be an array of real numbers {_Q}; got [(1+1j)]"),
+    (lambda: spectrum("horizontal", 2.0, [1e101]), ValueError,
+     "q must satisfy |q| <= 1e100 (the eigenvalues grow like q); got max "
+     "|q| = 1e+101"),
+    (lambda: spectrum("horizontal", 2.0), ValueError,
+     "q (array of real wavenumbers) is required"),
+    (lambda: spectrum("diagonal", 2.0, [1.0]), ValueError,
+     "orientation must be 'horizontal', 'vertical' or a finite angle phi in "
+     "radians; got 'diagonal'"),
+    (lambda: spectrum("vertical", 1e5, [1.0]), ValueError,
+     "p = 100000.0 is too anisotropic for the linear theory (anisotropy A = "
+     "23.025850929940454): the density ratio max P / min P must stay <= "
+     "1e16 (1e-8 <= p <= 1e8 for the horizontal star, 1e-4 <= p <= 1e4 for "
+     "the vertical one, A <= 18.42)"),
+    (lambda: low_q("horizontal"), ValueError,
+     "give either p (> 0: P1 on the unsheared fixed line) or anisotropy (>= "
+     "0, optionally with tilt in radians), not both; tilt only with "
+     "anisotropy"),
+    (lambda: low_q("horizontal", None, anisotropy=-1.0), ValueError,
+     "anisotropy must be >= 0; got -1.0"),
+    (lambda: decaying_modes(_FP, [0.0, 1.0]), ValueError,
+     "q must be nonzero: at q = 0 two modes are neutral (kappa = 0, force "
+     "balance), so no mode set decays"),
+    (lambda: decaying_modes("horizontal", [1.0]), TypeError,
+     "fp must be a FixedPoint (see dfcn.fixed_point); got str"),
+    (lambda: decaying_modes(_FP, ["a"]), TypeError,
+     f"q must be an array of real numbers {_Q}; got ['a']"),
+    (lambda: decaying_modes(_FP, [1.0], polish="no"), TypeError,
+     "polish must be True or False; got 'no'"),
+])
+def test_rejected_input_names_parameter_and_range(call, error, message):
+    with pytest.raises(error) as info:
+        call()
+    assert str(info.value) == message
+    assert isinstance(info.value, ValueError)   # (TypeErrors too)
+
+
+def test_spectrum_result_behaves_as_its_array():
+    """Spectrum is a result with named fields that callers can still use as
+    the array kappa (np.asarray, indexing, shape, arithmetic, ufuncs)."""
+    q = np.array([0.1, 1.0, 3.0])
+    s = spectrum("vertical", 2.0, q)
+    assert isinstance(s, dfcn.Spectrum)
+    assert s.q is not None and np.array_equal(s.q, q)
+    assert s.fixed_point.p == 2.0 and s.fixed_point.star == Star("vertical")
+    k = np.asarray(s)
+    assert k is s.kappa and k.shape == s.shape == (3, 6) and len(s) == 3
+    assert np.array_equal(s[1], k[1]) and np.array_equal(s[:, 0], k[:, 0])
+    assert np.array_equal(s - s, np.zeros_like(k))
+    assert np.array_equal(np.conj(s), np.conj(k))
+    assert np.array_equal(s.real, k.real) and np.array_equal(s.imag, k.imag)
+    assert np.array_equal(np.array([row for row in s]), k)
+
+
+def test_many_wavenumbers_are_solved_in_blocks(monkeypatch):
+    """Beyond the block size the wavenumbers are solved block by block
+    (memory bounded); the result is the same to the accuracy contract."""
+    q = np.r_[np.geomspace(1e-3, 1e3, 700), -np.linspace(0.01, 10, 300)]
+    rng = np.random.default_rng(3)
+    q = q[rng.permutation(q.size)]
+    whole = spectrum("vertical", 2.0, q)
+    modes = decaying_modes(fixed_point("vertical", 2.0), q, polish=False)
+    monkeypatch.setattr(spectrum_module, "_CHUNK", 128)
+    blocks = spectrum("vertical", 2.0, q)
+    assert np.max(_rel_rows(whole.kappa, blocks.kappa)) < 1e-13
+    fp = fixed_point("vertical", 2.0)
+    mb = decaying_modes(fp, q, polish=False)
+    # (blocks below 512 wavenumbers take plain eig: its absolute bound)
+    bound = 1e3 * 16 * np.finfo(float).eps * _norm_M(fp, q)
+    assert np.all(np.abs(mb.kappa - modes.kappa).max(axis=1) <= bound)
+    overlap = np.abs(np.einsum("qnm,qnm->qm", modes.vectors.conj(),
+                               mb.vectors))
+    assert np.all(np.abs(overlap - 1) < 1e-10)
 
 
 # --------------------------------------------------------------------------
