@@ -1120,3 +1120,56 @@ def test_det_terms_is_the_permutation_expansion():
              + np.spacing(np.abs(ref)))
     worst = float(np.max(err - bound))
     assert worst <= 0.0, worst
+
+
+# --------------------------------------------------------------------------
+# Any star angle (issue 12): the same physics after relabelling
+# --------------------------------------------------------------------------
+
+def _given_star(angle):
+    """Direction cosines (vx, vz) of theta_n = n pi/3 + angle (40 digits)."""
+    mp.mp.dps = 40
+    th = [n * mp.pi / 3 + mp.mpf(angle) for n in range(6)]
+    return (np.array([float(mp.sin(t)) for t in th]),
+            np.array([float(mp.cos(t)) for t in th]))
+
+
+@pytest.mark.parametrize("angle", [0.2, -0.3 + np.pi / 3, 1.0, -2.9, 40.0,
+                                   -0.3 - 2 * np.pi / 3])
+def test_any_angle_gives_the_spectrum_of_its_own_directions(angle):
+    """Independent check: the fixed point of Star(angle), relabelled to the
+    given directions, is a fixed point there, its stress is the given
+    star's, and the eigenvalues of M(q) built directly from the given
+    (unreduced) directions are ``spectrum(Star(angle), p, q)`` (at ``-q``
+    for a mirrored star: x -> -x)."""
+    star, p = Star(angle), 2.0
+    fp = fixed_point(star, p)
+    vx, vz = _given_star(angle)
+    P = fp.P[list(star.relabel)]
+    assert np.abs(dfcn.boltzmann(P)).max() < 1e-14 * P.max()
+    sig = dfcn.stress(star, fp.P)
+    sign = -1.0 if star.mirrored else 1.0
+    assert np.isclose(np.sum(vx * vz * P), sign * sig.sigma_xz,
+                      rtol=1e-13, atol=1e-14)
+    assert np.isclose(np.sum(vz * vz * P), sig.sigma_zz, rtol=1e-13)
+    q = np.array([0.1, 0.7, 2.0, 9.0])
+    J = dfcn.boltzmann_jacobian(P)
+    M = (J[None] - 1j * q[:, None, None] * np.diag(vx)[None]) / vz[None, :, None]
+    ref = np.linalg.eigvals(M)
+    ours = spectrum(star, p, sign * q)
+    for i in range(q.size):
+        assert _match_error(ours[i], [mp.mpc(z) for z in ref[i]]) < 1e-11
+
+
+@pytest.mark.parametrize("phi", [-0.3, -0.1])
+def test_star_at_phi_and_phi_plus_pi_over_3_agree(phi):
+    a, b = Star(phi), Star(phi + np.pi / 3)
+    fa, fb = fixed_point(a, 3.0), fixed_point(b, 3.0)
+    assert np.allclose(fa.P, fb.P, rtol=1e-13)
+    assert b.relabel == (1, 2, 3, 4, 5, 0)
+    q = np.geomspace(1e-3, 1e2, 50)
+    assert np.max(_rel_rows(spectrum(a, 3.0, q).kappa,
+                            spectrum(b, 3.0, q).kappa)) < 1e-12
+    la, lb = low_q(a, 3.0), low_q(b, 3.0)
+    assert np.isclose(la.D, lb.D, rtol=1e-12) and np.isclose(la.c, lb.c,
+                                                            rtol=1e-12)

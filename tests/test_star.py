@@ -1,5 +1,6 @@
 """The 6-fold star, Eq. discretemaster, its Jacobian and Eq. stresstensor."""
 
+import mpmath as mp
 import numpy as np
 import pytest
 
@@ -46,10 +47,86 @@ def test_mirror_maps_theta_to_minus_theta():
         assert np.allclose(np.exp(1j * s.theta[m]), np.exp(-1j * s.theta))
 
 
-@pytest.mark.parametrize("bad", ["diagonal", 0.2, -1.0, np.nan, np.inf, None, True])
-def test_bad_orientation(bad):
-    with pytest.raises(ValueError, match="orientation"):
+_ORIENTATION = "(a finite angle phi in radians, or 'horizontal' / 'vertical')"
+
+
+@pytest.mark.parametrize("bad, error, message", [
+    ("diagonal", ValueError, "orientation must be 'horizontal', 'vertical' or "
+                             "a finite angle phi in radians; got 'diagonal'"),
+    (np.nan, ValueError, f"orientation must be finite {_ORIENTATION}; got nan"),
+    (np.inf, ValueError, f"orientation must be finite {_ORIENTATION}; got inf"),
+    (10 ** 400, ValueError, f"orientation must be finite {_ORIENTATION}; got "
+                            "an integer of 401 digits"),
+    (None, TypeError, f"orientation must be a real number {_ORIENTATION}; "
+                      "got None"),
+    (True, TypeError, f"orientation must be a real number {_ORIENTATION}; "
+                      "got True"),
+])
+def test_bad_orientation(bad, error, message):
+    with pytest.raises(error) as info:
         Star(bad)
+    assert str(info.value) == message
+
+
+_ANGLES = [-0.3, -0.05, 0.2, 0.45, np.pi / 6 + 1e-3, 1.0, -2.5, 7.0, 1e3, -1e15]
+
+
+def _given_directions(angle):
+    """Unit vectors (vx, vz) of theta_n = n pi/3 + angle, in 40 digits."""
+    mp.mp.dps = 40
+    th = [n * mp.pi / 3 + mp.mpf(angle) for n in range(6)]
+    return (np.array([float(mp.sin(t)) for t in th]),
+            np.array([float(mp.cos(t)) for t in th]))
+
+
+@pytest.mark.parametrize("angle", _ANGLES)
+def test_any_angle_is_a_relabelled_or_mirrored_canonical_star(angle):
+    """Star(angle) is the canonical star in [-pi/6, 0]: the given direction
+    n is the canonical direction relabel[n] (mirrored x -> -x if
+    ``mirrored``); the angle round-trips through repr and pickle."""
+    import pickle
+    s = Star(angle)
+    assert -np.pi / 6 <= s.phi <= 0.0 and s.angle == angle
+    assert sorted(s.relabel) == list(range(6))
+    vx, vz = _given_directions(angle)
+    sign = -1.0 if s.mirrored else 1.0
+    r = list(s.relabel)
+    assert np.allclose(sign * s.vx[r], vx, atol=1e-13)
+    assert np.allclose(s.vz[r], vz, atol=1e-13)
+    for clone in (eval(repr(s), {"Star": Star}), pickle.loads(pickle.dumps(s))):
+        assert clone == s and clone.angle == s.angle
+        assert clone.relabel == s.relabel and clone.mirrored == s.mirrored
+
+
+@pytest.mark.parametrize("phi", [-0.3, -0.1, -np.pi / 6, 0.0])
+@pytest.mark.parametrize("turns", [-3, -1, 1, 2, 6])
+def test_star_at_phi_plus_multiples_of_pi_over_3_is_the_same_star(phi, turns):
+    s, t = Star(phi), Star(phi + turns * np.pi / 3)
+    assert abs(t.phi - s.phi) < 1e-14 and not t.mirrored
+    assert t.relabel == tuple((n + turns) % 6 for n in range(6))
+    assert t.name == s.name
+
+
+@pytest.mark.parametrize("angle, name", [(1e-12, "vertical"),
+                                         (-1e-12, "vertical"),
+                                         (-np.pi / 6 + 1e-12, "horizontal"),
+                                         (np.pi / 6 - 1e-13, "horizontal"),
+                                         (np.pi / 3 + 5e-13, "vertical")])
+def test_angles_near_the_named_stars_snap(angle, name):
+    """Regression: fixed_point(1e-12, 3.0) passed the range check unsnapped
+    and raised 'no unsheared fixed point bracketed'."""
+    assert Star(angle).name == name
+    from dfcn import fixed_point
+    assert fixed_point(angle, 3.0).P[1] == 3.0
+
+
+def test_fusion_must_be_a_bool():
+    for f in (boltzmann, boltzmann_jacobian):
+        with pytest.raises(TypeError) as info:
+            f(np.ones(6), fusion="no")
+        assert str(info.value) == "fusion must be True or False; got 'no'"
+        assert np.array_equal(f(np.ones(6), fusion=np.bool_(False)),
+                              f(np.ones(6), fusion=False))
 
 
 def test_star_is_immutable():
@@ -145,17 +222,31 @@ def test_direction_axis_must_come_first(func):
         func(np.ones((5, 6)))
 
 
-def test_public_api_is_exported():
-    for name in ("Star", "boltzmann", "boltzmann_jacobian", "stress",
-                 "fixed_point", "poisson_ratios", "slab", "phase_portrait",
-                 "spectrum", "low_q", "GaussianLoad", "response", "flamant",
-                 "asymptotic_response"):
-        assert name in dfcn.__all__
-    # The functions named like their modules are the functions.
-    import types
-    for name in ("slab", "spectrum", "response"):
-        assert callable(getattr(dfcn, name))
-        assert not isinstance(getattr(dfcn, name), types.ModuleType)
+def test_public_api_is_static_and_complete():
+    """``dfcn.__all__`` is a static list (readable without importing), every
+    name in it is importable, and the names of the solver modules' own
+    ``__all__`` are all reachable from the top level."""
+    import ast
+    import importlib
+    import pathlib
+    tree = ast.parse(pathlib.Path(dfcn.__file__).read_text())
+    static = [node for node in tree.body if isinstance(node, ast.Assign)
+              and any(getattr(t, "id", None) == "__all__" for t in node.targets)]
+    assert len(static) == 1
+    names = ast.literal_eval(static[0].value)
+    assert names == dfcn.__all__ and len(set(names)) == len(names)
+    assert not hasattr(dfcn, "__getattr__")
+    for name in names:
+        assert getattr(dfcn, name).__doc__
+    for module in ("star", "fixed", "linear", "spectrum", "slab", "phase",
+                   "response", "nfold", "icosa"):
+        mod = importlib.import_module(f"dfcn.{module}")
+        missing = {n for n in mod.__all__ if n not in names
+                   and n not in ("as_star", "check_conditioning")}
+        assert not missing, (module, missing)
+    for name in ("slow_branches", "SlowBranches", "AsymptoticResponse",
+                 "fourier_operator", "Spectrum", "PoissonRatios"):
+        assert name in names
 
 
 @pytest.mark.parametrize("bad", ["abc", [1, 2, "x", 4, 5, 6], None])
