@@ -127,7 +127,7 @@ from itertools import combinations
 import numpy as np
 from scipy.special import exprel
 
-from ._checks import InputTypeError, real_array, real_scalar
+from ._checks import InputTypeError, flag, real_array, real_scalar
 
 __all__ = ["IcosaStar", "icosa_star", "icosa_boltzmann",
            "icosa_boltzmann_jacobian", "icosa_stress", "IcosaFixedPoint",
@@ -303,6 +303,7 @@ def icosa_boltzmann(P, *, fusion=True):
         ``R_n`` with ``n . grad P_n = R_n`` (see the module docstring).
         ``sum_n n R_n = 0`` identically.
     """
+    fusion = flag("fusion", fusion)
     P = _check_P(P)
     st = icosa_star()
     R = 0.5 * P[st._split].sum(axis=1) - P
@@ -316,6 +317,7 @@ def icosa_boltzmann(P, *, fusion=True):
 
 def icosa_boltzmann_jacobian(P, *, fusion=True):
     """Jacobian ``dR_n/dP_m`` of :func:`icosa_boltzmann`, shape (20, 20, ...)."""
+    fusion = flag("fusion", fusion)
     P = _check_P(P)
     st = icosa_star()
     J = np.zeros((_N, _N) + P.shape[1:])

@@ -420,3 +420,23 @@ def test_low_q_refusal_names_the_anisotropic_case():
         icosa_low_q(icosa_fixed_point(1e4))
     lq = icosa_low_q(icosa_fixed_point(1e3))
     assert np.all(np.isfinite(lq.c)) and np.all(np.isfinite(lq.d))
+
+
+def test_spectrum_input_is_bounded():
+    """Regression: q = 1e308 gave LinAlgError, 1e6 wavenumbers MemoryError
+    (the operators of every q were stored)."""
+    fp = icosa_fixed_point(2.0)
+    with pytest.raises(ValueError) as info:
+        icosa_spectrum(fp, [1e308])
+    assert str(info.value) == (
+        "q must satisfy |q| <= 1e10 (beyond, the real parts that decide which "
+        "modes decay are below the rounding of the eigenvalues); got max |q| "
+        "= 1e+308")
+    sp = icosa_spectrum(fp, [1e10, -1e10])
+    assert np.all(sp.n_decaying == 10) and np.all(np.isfinite(sp.kappa))
+    with pytest.raises(TypeError) as info:
+        icosa_spectrum(None, [1.0])
+    assert str(info.value) == ("fp must be an IcosaFixedPoint (see "
+                               "icosa_fixed_point); got NoneType")
+    with pytest.raises(TypeError):
+        icosa_boltzmann(np.ones(20), fusion="no")

@@ -453,3 +453,33 @@ def test_very_deep_slab_is_not_mistaken_for_a_critical_depth():
                                    atol=1e-12)
     with pytest.raises(ValueError, match=r"depth must be in \(0, 1e15\]"):
         nfold_slab(6, 1e300, [1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(max_depth=1e8), "max_depth must be in (0, 1e+06] (splitting "
+                          "lengths); got 100000000.0"),
+    (dict(step=1e-12), "step must be >= max_depth / 1e+06 = 5e-05 (at most "
+                       "1e+06 scan points); got step = 1e-12"),
+    (dict(max_depth=0.0), "max_depth must be in (0, 1e+06] (splitting "
+                          "lengths); got 0.0"),
+])
+def test_depth_scans_are_bounded(kwargs, message):
+    """Regression: max_depth=1e8 tried to allocate 74.5 GiB, step=1e-12
+    364 TiB; now the scan has at most 1e6 points."""
+    from dfcn import nfold_critical_depth, nfold_negativity_depth
+    for f in (lambda: nfold_critical_depth(6, **kwargs),
+              lambda: nfold_negativity_depth(6, [1.0, 0.0, 0.0], **kwargs)):
+        with pytest.raises(ValueError) as info:
+            f()
+        assert str(info.value) == message
+
+
+def test_depth_scan_shorter_than_one_step():
+    """Regression: max_depth < step raised IndexError; the scan is then the
+    single depth max_depth."""
+    from dfcn import nfold_critical_depth
+    d = nfold_critical_depth(6)
+    assert nfold_critical_depth(6, max_depth=0.001) == float("inf")
+    assert nfold_critical_depth(6, max_depth=0.001, step=0.001) == \
+        float("inf")
+    assert nfold_critical_depth(6, max_depth=2 * d) == d
