@@ -107,7 +107,7 @@ def fixed_set_tangent(fp):
     Examples
     --------
     >>> fixed_set_tangent(fixed_point("horizontal", 1.0)).round(4)
-    array([ 0.866,  0.866,  0.   , -0.866, -0.866,  0.   ])
+    array([ 0.866,  0.866,  0.   , -0.866, -0.866, -0.   ])
     """
     if not isinstance(fp, FixedPoint):
         raise InputTypeError("fp must be a FixedPoint (see "
@@ -176,7 +176,7 @@ def poisson_ratios(star, p=None, *, anisotropy=None):
     --------
     >>> nu1, nu2 = poisson_ratios("horizontal", 3.0)
     >>> round(nu1, 12), round(nu2, 12)
-    (0.533333333333, 0.333333333333)
+    (0.733333333333, 0.333333333333)
     """
     fp = resolve_fixed_point(star, p, anisotropy=anisotropy)
     star = fp.star

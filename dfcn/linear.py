@@ -66,6 +66,13 @@ def fourier_operator(fp, q):
     Returns
     -------
     FourierOperator
+
+    Examples
+    --------
+    >>> from dfcn import fixed_point
+    >>> op = fourier_operator(fixed_point("horizontal", 3.0), [0.5, 1.0])
+    >>> op.M.shape, op.lift.shape, op.active
+    ((2, 4, 4), (2, 6, 4), array([0, 1, 3, 4]))
     """
     star = fp.star
     q = np.atleast_1d(np.asarray(q, dtype=float))

@@ -228,6 +228,11 @@ def nfold_star(n, *, splittings=1):
     hence the factor ``1 / (2 c_1)`` of Eq. nfold.  The paper prints the
     diagonal of ``M`` as ``+1/c_j``; the equation gives ``-1/c_j``, which is
     what is returned (only then are ``C2`` and ``X2`` left null vectors).
+
+    Examples
+    --------
+    >>> nfold_star(6)
+    NFoldStar(n=6, splittings=(1,), physical=True)
     """
     n = _check_n(n)
     ks = _check_splittings(n, splittings)
@@ -345,6 +350,12 @@ def nfold_modes(star, *, splittings=1):
     ``ker A``, true for ``n >= 5``.  The remaining ``n - 4`` eigenvalues are
     simple and nonzero; their eigenvectors are taken from ``numpy.linalg.eig``
     after discarding the four eigenvalues closest to zero.
+
+    Examples
+    --------
+    >>> m = nfold_modes(6)
+    >>> m.star.n, m.eigenvalues.shape
+    (6, (2,))
     """
     star = _as_nfold(star, splittings)
     null = np.stack([star.c, star.s], axis=1)
@@ -433,6 +444,12 @@ def nfold_symmetric_block(star, *, splittings=1):
     (``c_{n/2-j} = -c_j``), so the nonzero eigenvalues are paired
     ``+-lambda``.  For odd ``n`` there is no such symmetry and no pairing
     (``NFoldSymmetricBlock.paired`` is False).
+
+    Examples
+    --------
+    >>> b = nfold_symmetric_block(6)
+    >>> b.eigenvalues.real.round(6)[:2]
+    array([-3.,  3.])
     """
     star = _as_nfold(star, splittings)
     n = star.n
@@ -598,6 +615,12 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     and arbitrarily deep slabs neither overflow nor lose the modes that
     matter near either face.  The ``n`` boundary conditions (entering
     densities at each face) fix the ``n`` amplitudes.
+
+    Examples
+    --------
+    >>> s = nfold_slab(6, 0.5, [1.0, 0.0, 0.0])
+    >>> s(np.array([0.0, 0.5])).shape
+    (6, 2)
     """
     star = _as_nfold(star, splittings)
     depth = real_scalar("depth", depth, low=0.0, high=1e15, low_open=True,
@@ -661,6 +684,11 @@ def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
         :func:`nfold_slab`), or ``inf`` if there is none in the range.  As
         ``d`` approaches it the slab solution diverges for any load: the
         "persistence length" beyond which the linear theory fails.
+
+    Examples
+    --------
+    >>> round(nfold_critical_depth(6), 10)
+    1.1563651472
     """
     star = _as_nfold(star, splittings)
     max_depth, step = _scan_range(max_depth, step)
@@ -729,6 +757,11 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
     analogy).  So ``d*`` equals the critical depth for *every* nonnegative
     load; this function finds it independently, by bisection on the sign of
     the solution.
+
+    Examples
+    --------
+    >>> round(nfold_negativity_depth(6, [1.0, 0.0, 0.0]), 8)
+    1.15636515
     """
     star = _as_nfold(star, splittings)
     top = _load(star, "top", top, star.top)
@@ -756,7 +789,7 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
             hi = mid
         else:
             lo = mid
-    return 0.5 * (lo + hi)
+    return float(0.5 * (lo + hi))
 
 
 # --------------------------------------------------------------------------
@@ -806,6 +839,12 @@ def nfold_most_unstable_mode(n, *, max_angle=np.pi / 3):
     grows, and the eigenvalue grows (roughly like ``1/min_j |c_j|``, i.e.
     ``~ n / (2 pi)`` for ``n = 2 mod 4``): the rows of ``M`` are divided by
     ``c_j``, so near-horizontal directions dominate the spectrum.
+
+    Examples
+    --------
+    >>> u = nfold_most_unstable_mode(6)
+    >>> round(u.eigenvalue, 12), round(u.peak, 12)
+    (3.0, 2.094395102393)
     """
     n = _check_n(n)
     max_angle = real_scalar("max_angle", max_angle, low=0.0, high=np.pi / 2,

@@ -138,6 +138,12 @@ def phase_portrait(*, p1_max=4.0, p3_max=4.0, G=None, depth=2.0,
     Returns
     -------
     PhasePortrait
+
+    Examples
+    --------
+    >>> pp = phase_portrait(n_fixed=50, n_region=40)
+    >>> pp.p1_max, float(pp.G.max())
+    (4.0, 7.5)
     """
     from .slab import slab
 

@@ -337,12 +337,14 @@ def spectrum(star, p=None, q=None, *, anisotropy=None, tilt=None):
 
     Examples
     --------
-    >>> s = spectrum("horizontal", 3.0, [0.0, 0.5])
+    >>> s = spectrum("horizontal", 3.0, [0.5, -0.5])
     >>> s.shape
     (2, 4)
-    >>> s.kappa[0].round(12)
-    array([-2.667592394201+0.j,  0.            +0.j,  0.            +0.j,
-            2.667592394201+0.j])
+    >>> s.kappa[0].round(6)            # the slow pair first, then two growing
+    array([-0.06127 -0.28067j, -0.06127 +0.28067j,  2.495101+0.j     ,
+            5.18834 +0.j     ])
+    >>> bool(np.all(s.kappa[1] == np.sort(np.conj(s.kappa[0]))))
+    True
     """
     if q is None:
         raise ValueError("q (array of real wavenumbers) is required")
@@ -404,6 +406,13 @@ def decaying_modes(fp, q, *, polish=True):
         problem with data on the ``m`` entering directions would then be
         ill-posed).  For every fixed point of the model this count is ``m``
         at every ``q != 0``, also for ``p <= 1``.
+
+    Examples
+    --------
+    >>> from dfcn import fixed_point
+    >>> dm = decaying_modes(fixed_point("vertical", 2.0), [0.5, 1.0])
+    >>> dm.kappa.shape, dm.vectors.shape, bool((dm.kappa.real < 0).all())
+    ((2, 3), (2, 6, 3), True)
     """
     fp = _check_fp(fp)
     q = _q_array(q)
@@ -514,6 +523,12 @@ def low_q(star, p=None, *, anisotropy=None, tilt=None):
     on the null space of ``J``, ``mu_j = -l_j Y r_j / (l_j W C U r_j)`` with
     ``Y = (-i W S F - i c_j W C F) (E J F)^-1 (-i E S U - i c_j E C U)``.
     No fitting is involved.
+
+    Examples
+    --------
+    >>> D, c = low_q("horizontal", 3.0)        # Eq. hab
+    >>> bool(np.isclose(D, 4 / (np.sqrt(3) * (9 - 1 / 9)))), round(c, 12)
+    (True, 0.57735026919)
     """
     return _low_q(_resolve(star, p, anisotropy, tilt))
 

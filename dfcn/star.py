@@ -246,7 +246,15 @@ class Star:
 
 
 def as_star(star):
-    """Return ``star`` as a :class:`Star` (accepts names and angles too)."""
+    """Return ``star`` as a :class:`Star` (accepts names and angles too).
+
+    Examples
+    --------
+    >>> as_star("vertical") is as_star(Star("vertical"))
+    False
+    >>> as_star("vertical") == Star(0.0)
+    True
+    """
     return star if isinstance(star, Star) else Star(star)
 
 
@@ -292,6 +300,14 @@ def boltzmann(P, *, fusion=True):
     The same expression holds for every orientation of the star: only the
     left-hand side ``v_n . grad`` depends on it.  Splitting and fusion conserve
     momentum, so ``sum_n v_n R_n(P) = 0`` identically (force balance).
+
+    Examples
+    --------
+    >>> from dfcn import fixed_point
+    >>> boltzmann(fixed_point("vertical", 2.0).P).round(12)
+    array([0., 0., 0., 0., 0., 0.])
+    >>> boltzmann(2.0 * np.ones(6), fusion=False)
+    array([2., 2., 2., 2., 2., 2.])
     """
     fusion = flag("fusion", fusion)
     P = _densities(P)
@@ -316,6 +332,12 @@ def boltzmann_jacobian(P, *, fusion=True):
     -------
     ndarray, shape (6, 6, ...)
         ``J[n, m] = dR_n / dP_m``.
+
+    Examples
+    --------
+    >>> J = boltzmann_jacobian(np.ones(6))
+    >>> J.shape, J[0, :3]
+    ((6, 6), array([-3.,  2., -1.]))
     """
     fusion = flag("fusion", fusion)
     P = _densities(P)
@@ -359,6 +381,13 @@ def stress(star, P):
         each of shape ``P.shape[1:]``.  For the horizontal star with
         ``P0 = P1``, ``P2 = P5``, ``P3 = P4`` this is Eq. hhsigma:
         ``sigma_zz = 3/2 (P1 + P3)``, ``sigma_xx = 2 P2 + (P1 + P3)/2``.
+
+    Examples
+    --------
+    >>> from dfcn import fixed_point
+    >>> s = stress("horizontal", fixed_point("horizontal", 3.0).P)
+    >>> round(float(s.sigma_zz), 12), round(float(s.sigma_xx), 12)
+    (5.0, 3.666666666667)
     """
     star = as_star(star)
     P = _densities(P)
