@@ -15,75 +15,17 @@ subsection of the appendix) are allowed too.  ``n`` must not be a multiple of
 In matrix form ``dF/dz = M F`` with ``M = diag(1/c_j) A`` and ``A`` the
 symmetric circulant ``-1 + (shift terms)``.
 
-Findings (each is checked in ``tests/test_nfold.py``)
-------------------------------------------------------
-* **Diagonal of M.**  The paper prints the diagonal of Eq. matrixm as
-  ``+1/c_j``; Eq. nfold gives ``-1/c_j``, and only with ``-1/c_j`` do the
-  conservation laws Eqs. c2m, s2m hold.  :func:`nfold_star` uses ``-1/c_j``.
-* **Left null vectors.**  ``C2 M = X2 M = 0`` with ``C2_j = c_j^2`` and
-  ``X2_j = c_j sin(j theta)`` for every ``n`` and every set of splitting
-  angles (each splitting conserves momentum): ``sigma_zz = C2 . F`` and
-  ``sigma_xz = X2 . F`` are independent of ``z`` (Newton's laws).
-* **The generalised eigenvector.**  ``M E1 = C`` is solved by
-  ``E1 = b (1, ..., 1) - a C2`` with ``a = c1 / (c1 - c2)`` as in the paper
-  but ``b = a (1 + c1)``, **not** the paper's ``b = a (1 - c1)`` (for
-  ``n = 6``: ``|M E1 - C|`` is 1.0 with the paper's ``b``, 4e-16 with
-  ``b = a (1 + c1)``).  Derivation: ``A E1 = C2 = (1 + cos 2 j theta)/2``
-  and ``A`` has eigenvalue ``1/c1 - 1`` on constants and ``c2/c1 - 1`` on
-  ``cos 2 j theta``; ``1 - c2 = 2 (1 - c1)(1 + c1)``.  ``E1`` is defined up to
-  adding multiples of ``C``.
-* **Pairing of eigenvalues.**  The symmetry ``z -> -z``,
-  ``F_j -> F_{n/2 - j}`` exists only for even ``n`` (``n = 2 mod 4``):
-  then the nonzero eigenvalues of ``M_s`` come in pairs ``+-lambda``.  For
-  odd ``n`` ``n/2 - j`` is not an index, the star is not up-down symmetric
-  and the eigenvalues are **not** paired: ``M_s`` has the eigenvalues
-  ``{-5}`` for ``n = 5``, ``{-2.32596, 4.43588}`` for ``n = 7`` and
-  ``{-5.86283, -1.68323, 1.85146}`` for ``n = 9`` besides the two zeros.
-  The paper's "half of the eigenvectors grow" holds for even ``n`` only;
-  ``n = 5`` has no growing mode at all (yet its densities still turn
-  negative, through the ``z C`` term).
-* **n = 3.**  ``c1 = -1/2``: a "splitting" at 120 degrees needs negative
-  intensities (``f' = f / (2 c1) = -f``), so the model is unphysical.
-  Mathematically ``C2`` and ``X2`` are still left null vectors, but the zero
-  eigenvalue is semisimple (no ``E1``: ``A E1 = C2`` has no solution because
-  ``sum_j c_j^3 = 3/4 != 0``) and ``M_s`` has eigenvalues ``0`` and ``3``.
-  It is accepted, flagged by ``NFoldStar.physical = False``.
-* **Negative densities.**  For every physical ``n`` the slab develops
-  ``F_j < 0`` once it is deeper than the first *critical depth* ``d_c(n)``,
-  where the two-point problem is singular (:func:`nfold_critical_depth`).
-  Below ``d_c`` the solution is a convergent sum over generations of
-  splittings of nonnegative terms, so the threshold is the same for *every*
-  nonnegative load (:func:`nfold_negativity_depth` finds it independently by
-  bisection on the sign of the solution; the tests use vertical, asymmetric
-  and two-sided loads).  Values (30-digit mpmath roots agree to 1e-15):
-
-  ====  =========   ====  =========   ====  =========
-  n     d_c         n     d_c         n     d_c
-  ====  =========   ====  =========   ====  =========
-  5     0.496995    9     3.509662    14    9.799209
-  6     1.156365    10    4.583365    15    11.351297
-  7     1.776597    11    5.684879    17    14.840622
-  3     none [1]_   13    8.299187    18    16.771220
-  ====  =========   ====  =========   ====  =========
-
-  .. [1] ``n = 3``: the vertical load gives ``F_1(0) < 0`` at any depth.
-
-  For ``n = 6`` (the vertical 6-fold star without fusion, the same ODE as
-  ``dfcn.boltzmann(P, fusion=False)`` with ``Star("vertical")``)
-  ``d_c = 1.156365``, larger than the horizontal star's ``sqrt(3)/2 =
-  0.866`` of Sec. 3: that bound is specific to the horizontal orientation
-  and does not carry over to the vertical one.  (The same singular-depth
-  criterion applied to ``dfcn.boltzmann(P, fusion=False)`` with
-  ``Star("horizontal")``, horizontal rows eliminated, gives exactly
-  ``sqrt(3)/2``, and with ``Star("vertical")`` exactly ``1.156365``.)
+The paper's Eq. matrixm and its generalised eigenvector are checked
+against Eq. nfold here (two slips of the paper are corrected: the
+sign of the diagonal of M and the constant b of E1), and the critical
+depths are tabulated: see ``docs/nfold.md``.
 """
 
 from __future__ import annotations
 
 import math
-
-from dataclasses import dataclass, field
 import numbers
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import brentq
