@@ -38,6 +38,9 @@ import numpy as np
 
 from ._checks import InputTypeError
 from ._fixedset import FixedPoint, _a_alpha_prime, _tangent_over_A
+# (The tilt cache is cleared through this module's namespace for cold
+# timings, benchmarks/run.py.)
+from ._fixedset import _unsheared_tilt  # noqa: F401
 from ._resolve import resolve_fixed_point
 
 __all__ = ["FixedPoint", "fixed_point", "poisson_ratios", "PoissonRatios",

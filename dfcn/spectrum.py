@@ -85,7 +85,8 @@ class Spectrum(NDArrayOperatorsMixin):
     """The roots ``kappa(q)`` of Eq. linearh at the wavenumbers ``q``.
 
     Behaves as the array ``kappa`` where an array is expected
-    (``np.asarray(s)``, ``s[i]``, ``s.shape``, arithmetic and ufuncs).
+    (``np.asarray(s)``, ``s[i]``, ``s.shape``, ``s.real``, ``s.sum(...)``,
+    arithmetic and ufuncs).
 
     Attributes
     ----------
@@ -122,26 +123,15 @@ class Spectrum(NDArrayOperatorsMixin):
     def __iter__(self):
         return iter(self.kappa)
 
-    @property
-    def shape(self):
-        """``kappa.shape``: ``(nq, k)``."""
-        return self.kappa.shape
+    def __getattr__(self, name):
+        # The array's own attributes (shape, real, sum, conj, ...) are
+        # kappa's; only called for names the dataclass does not have.
+        if not name.startswith("_") and name in _ARRAY_ATTRIBUTES:
+            return getattr(self.kappa, name)
+        raise AttributeError(f"'Spectrum' object has no attribute {name!r}")
 
-    @property
-    def ndim(self):
-        return self.kappa.ndim
 
-    @property
-    def dtype(self):
-        return self.kappa.dtype
-
-    @property
-    def real(self):
-        return self.kappa.real
-
-    @property
-    def imag(self):
-        return self.kappa.imag
+_ARRAY_ATTRIBUTES = frozenset(dir(np.ndarray))
 
 
 @dataclass(frozen=True, eq=False)
