@@ -39,7 +39,7 @@ _SHIFT = 1.0 + 2.0 ** -44 * np.exp(0.628j)
 
 @dataclass(frozen=True)
 class _Deflation:
-    """Constant blocks of ``L (J - i q S - kappa C) R`` (see module Notes)."""
+    """Constant blocks of ``L (J - i q S - kappa C) R`` (module docstring)."""
 
     sig: np.ndarray      # W S U (2x2; diagonal unless at p = 1)
     gam: np.ndarray      # W C U
@@ -125,8 +125,8 @@ def _deflation_cached(star, P_bytes, logP_bytes, symmetric):
                                E @ Cd @ U, E @ J @ F)
     mu = None
     if lam0 is not None:
-        # Second order (module Notes): mu_j = -l_j Y(i c_j) r_j / l_j W C U r_j
-        # with Y = (b/q) (E J F)^-1 (d/q) at kappa = i c_j q.
+        # Second order (docs/spectrum.md, "Low-q theory"):
+        # mu_j = -l_j Y(i c_j) r_j / l_j W C U r_j with Y = (b/q) (E J F)^-1 (d/q) at kappa = i c_j q.
         b = -1j * wsf - lam0[:, None] * wcf                  # rows j
         d = -1j * esu - lam0[None, :] * ecu                  # columns j
         Y = np.einsum("ji,ij->j", b, np.linalg.solve(ejf, d))

@@ -363,7 +363,7 @@ def decaying_modes(fp, q, *, polish=True):
     q : array_like
         Real wavenumbers, 1e-20 <= |q| <= 1e15 (1-D or scalar).
     polish : bool, default True
-        ``True``: the accurate path (module Notes): batched eig of ``M(q)``,
+        ``True``: the accurate path (module docstring): batched eig of ``M(q)``,
         every root not resolved to full relative accuracy polished by
         structured Aberth iteration, eigenvectors from eig (polished rows:
         from the block form).  ``False``: a lean path, enough wherever an
@@ -508,8 +508,8 @@ def low_q(star, p=None, *, anisotropy=None, tilt=None):
 
     Notes
     -----
-    Second-order perturbation theory of the deflated problem (module
-    Notes): ``i c_j`` are the roots of the 2 x 2 pencil ``(-i W S U, W C U)``
+    Second-order perturbation theory of the deflated problem
+    (``docs/spectrum.md``, "Low-q theory"): ``i c_j`` are the roots of the 2 x 2 pencil ``(-i W S U, W C U)``
     on the null space of ``J``, ``mu_j = -l_j Y r_j / (l_j W C U r_j)`` with
     ``Y = (-i W S F - i c_j W C F) (E J F)^-1 (-i E S U - i c_j E C U)``.
     No fitting is involved.

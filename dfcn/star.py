@@ -31,7 +31,7 @@ indices modulo 6, and is the same for every orientation of the star.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -356,12 +356,30 @@ def boltzmann_jacobian(P, *, fusion=True):
     return J
 
 
-class Stress(NamedTuple):
-    """Stress components (Eq. stresstensor with f = 1)."""
+@dataclass(frozen=True)
+class Stress:
+    """Stress components (Eq. stresstensor with f = 1).
+
+    Unpacks as ``sigma_zz, sigma_xx, sigma_xz = stress(star, P)``.
+
+    Attributes
+    ----------
+    sigma_zz, sigma_xx, sigma_xz : float or ndarray
+        Shape ``P.shape[1:]``.
+    """
 
     sigma_zz: np.ndarray
     sigma_xx: np.ndarray
     sigma_xz: np.ndarray
+
+    def __iter__(self):
+        return iter((self.sigma_zz, self.sigma_xx, self.sigma_xz))
+
+    def __len__(self):
+        return 3
+
+    def __getitem__(self, index):
+        return (self.sigma_zz, self.sigma_xx, self.sigma_xz)[index]
 
 
 def stress(star, P):
