@@ -269,6 +269,8 @@ def _densities(P):
     if P.shape[:1] != (6,):
         raise ValueError(f"P must have the direction axis (length 6) first; "
                          f"got shape {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError("P must hold finite chain densities")
     return P
 
 
@@ -314,7 +316,12 @@ def boltzmann(P, *, fusion=True):
     p1, m1, p2, m2 = _shifts(P)
     R = p1 + m1 - P
     if fusion:
-        R = R + p1 * m1 - P * (p2 + m2)
+        with np.errstate(over="ignore", invalid="ignore"):
+            R = R + p1 * m1 - P * (p2 + m2)
+        if not np.all(np.isfinite(R)):
+            raise ValueError(
+                "P must keep the fusion terms P_n P_m finite (|P| <~ 1e154); "
+                f"got max |P| = {float(np.abs(P).max())!r}")
     return R
 
 
