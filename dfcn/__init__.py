@@ -17,8 +17,10 @@ response  the response to a localised load (Secs. 4, 5.1)
 nfold     the n-fold linear theory of the appendix
 icosa     the 3D icosahedral star (Sec. 5.3)
 
-Every public function returns a frozen dataclass with named fields (or an
-array).  The public names are listed in ``__all__`` below.
+Results with more than one part are frozen dataclasses with named fields
+(those that were tuples or arrays still unpack or act as arrays).  The
+public names are listed in ``__all__`` below; the findings behind the
+methods are in ``docs/``.
 """
 
 __version__ = "0.1.0"

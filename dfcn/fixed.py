@@ -135,7 +135,7 @@ class PoissonRatios:
     nu2 : float
         ``d sigma_xx / d sigma_zz`` along the fixed line (changing the chain
         densities).
-    fixed_point : FixedPoint
+    fixed_point : FixedPoint or IcosaFixedPoint
         The fixed point they belong to.
     """
 

@@ -128,6 +128,7 @@ import numpy as np
 from scipy.special import exprel
 
 from ._checks import InputTypeError, flag, real_array, real_scalar
+from .fixed import PoissonRatios
 
 __all__ = ["IcosaStar", "icosa_star", "icosa_boltzmann",
            "icosa_boltzmann_jacobian", "icosa_stress", "IcosaFixedPoint",
@@ -472,9 +473,9 @@ def icosa_poisson_ratios(p, *, beta=_SQRT5):
 
     Returns
     -------
-    nu1, nu2 : float
-        ``nu1 = sigma_xx / sigma_zz`` and ``nu2 = d sigma_xx / d sigma_zz``
-        along the line (``sigma_yy = sigma_xx``).  Closed forms in the module
+    PoissonRatios
+        Unpacks as ``nu1, nu2``: ``nu1 = sigma_xx / sigma_zz`` and
+        ``nu2 = d sigma_xx / d sigma_zz`` along the line (``sigma_yy = sigma_xx``).  Closed forms in the module
         docstring; at ``p = 1``: ``nu1 = 1`` and ``nu2 = (16 + 4 beta^2) /
         (58 + 10 beta^2)`` (1/3 for ``beta = sqrt5``, 16/49 for ``beta =
         2``), not the paper's 2/3 and 16/69.
@@ -492,7 +493,7 @@ def icosa_poisson_ratios(p, *, beta=_SQRT5):
     nu1 = float(s[0, 0] / s[2, 2])
     t = e * e * exprel(e * np.log(fp.p))
     nu2 = float(np.dot(v[:, 0] ** 2, t) / np.dot(v[:, 2] ** 2, t))
-    return nu1, nu2
+    return PoissonRatios(nu1=nu1, nu2=nu2, fixed_point=fp)
 
 
 # --------------------------------------------------------------------------

@@ -250,10 +250,9 @@ def as_star(star):
 
     Examples
     --------
-    >>> as_star("vertical") is as_star(Star("vertical"))
-    False
-    >>> as_star("vertical") == Star(0.0)
-    True
+    >>> s = Star("vertical")
+    >>> as_star(s) is s, as_star("vertical") == s, as_star(0.0) == s
+    (True, True, True)
     """
     return star if isinstance(star, Star) else Star(star)
 
