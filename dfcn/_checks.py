@@ -133,25 +133,27 @@ def real_array(name, value, *, low=None, low_open=False, ndim=None,
     dfcn._checks.InputTypeError: q must be an array of real numbers (any finite value); got [[1, 2], [3]]
     """
     rng = allowed or _describe(low, None, low_open, False)
-    bad_type = InputTypeError(f"{name} must be an array of real numbers "
+
+    def bad_type():
+        return InputTypeError(f"{name} must be an array of real numbers "
                               f"{rng}; got {_short(value)}")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             raw = np.asarray(value)
     except (TypeError, ValueError, Warning):
-        raise bad_type from None
+        raise bad_type() from None
     if raw.dtype.kind not in "biuf" and not (
             raw.dtype.kind == "O" and all(
                 isinstance(v, numbers.Real) for v in raw.reshape(-1))):
-        raise bad_type
+        raise bad_type()
     try:
         arr = raw.astype(float)
     except OverflowError:
         raise ValueError(f"{name} must hold finite values only {rng}; got "
                          "an integer too large for a float") from None
     except (TypeError, ValueError):
-        raise bad_type from None
+        raise bad_type() from None
     if ndim is not None and arr.ndim != ndim:
         raise ValueError(f"{name} must be a {ndim}-dimensional array; got "
                          f"shape {arr.shape}")
