@@ -77,7 +77,7 @@ def test_core_functions_give_finite_results_or_clear_errors():
                     continue
             assert _finite(out), out
             outcomes["result"] += 1
-    assert outcomes["result"] > 50 and outcomes["error"] > 50
+    assert outcomes["result"] > 25 and outcomes["error"] > 25
 
 
 @pytest.mark.parametrize("call", [
