@@ -260,3 +260,14 @@ def test_unsheared_tilt_accurate_near_isotropy(A):
     fp = fixed_point(-0.3, anisotropy=A)
     assert abs(fp.tilt - float(ref)) <= 1e-15 + 1e-12 * abs(float(ref))
     assert abs(fp.stress.sigma_xz) < 1e-15 * fp.stress.sigma_zz
+
+
+def test_poisson_ratios_is_a_named_result_that_unpacks():
+    r = poisson_ratios("vertical", 2.0)
+    nu1, nu2 = r
+    assert (r.nu1, r.nu2) == (nu1, nu2) == (r[0], r[1]) and len(r) == 2
+    assert r.fixed_point.p == 2.0
+    # Vertical star closed forms (Sec. 5.1), r_n = p^n + p^-n.
+    r1, r2 = 2.0 + 0.5, 4.0 + 0.25
+    assert nu1 == pytest.approx(3 * r1 / (2 * r2 + r1), rel=1e-14)
+    assert nu2 == pytest.approx(3 / (1 + 4 * r1), rel=1e-14)
