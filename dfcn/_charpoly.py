@@ -26,7 +26,6 @@ from .star import boltzmann_jacobian
 _IPOW = 1j ** np.arange(7)
 
 
-
 def _laplace_plan(n=6):
     """Steps of the row-by-row Laplace expansion of an ``n x n``
     determinant (see :func:`_det_terms`): for each row ``i``, the
@@ -52,9 +51,7 @@ def _laplace_plan(n=6):
     return tuple(plan)
 
 
-
 _LAPLACE = _laplace_plan()
-
 
 
 def _det_terms(B0, Bs, Bk):
@@ -93,7 +90,6 @@ def _det_terms(B0, Bs, Bk):
     return V[:, 0].astype(float)
 
 
-
 @lru_cache(maxsize=256)
 def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
     """Coefficients ``A[a, b]`` of ``f = sum A[a, b] s^a kappa^b``,
@@ -125,10 +121,8 @@ def _bivariate_cached(star, P_bytes, logP_bytes, symmetric):
     return A, Aabs
 
 
-
 def _bivariate(fp):
     return _bivariate_cached(*_cache_key(fp))
-
 
 
 def _monic(A, Aabs, q, *, derivative=False):

@@ -60,14 +60,12 @@ class _Deflation:
     J: np.ndarray        # the Jacobian itself (6x6)
 
 
-
 def _is_mirror_symmetric(fp):
     star = fp.star
     if not star.symmetric:
         return False
     P = fp.P
     return bool((np.abs(P[list(star.mirror)] - P) <= 8 * _EPS * P).all())
-
 
 
 @lru_cache(maxsize=256)
@@ -139,7 +137,6 @@ def _deflation_cached(star, P_bytes, logP_bytes, symmetric):
                       symmetric=symmetric, mirror_basis=V, J=J)
 
 
-
 def _cache_key(fp):
     """Arguments of the per-fixed-point caches: ``(star, P, log P, sym)``.
 
@@ -156,10 +153,8 @@ def _cache_key(fp):
             np.ascontiguousarray(logP).tobytes(), sym)
 
 
-
 def _deflation(fp):
     return _deflation_cached(*_cache_key(fp))
-
 
 
 def _blocks(df, q, kappa):
@@ -171,7 +166,6 @@ def _blocks(df, q, kappa):
     d = -iq * df.esu - kp * df.ecu
     G = df.ejf - iq * df.esf - kp * df.ecf
     return a, b, d, G
-
 
 
 def _newton_step(df, q, kappa):
@@ -194,7 +188,6 @@ def _newton_step(df, q, kappa):
     trG = np.trace(Yc, axis1=-2, axis2=-1)
     denom = tr_adj - det * trG            # = det * f'/f
     return det, denom, Z, Yd
-
 
 
 def _polish(df, q, kappa0, fixed):
@@ -243,7 +236,6 @@ def _polish(df, q, kappa0, fixed):
     return kappa, last
 
 
-
 def _symmetrise_pairs(kappa):
     """Make conjugate pairs exact (mirror-symmetric fixed points, q real)."""
     dist = np.abs(kappa[:, :, None] - np.conj(kappa)[:, None, :])
@@ -254,12 +246,10 @@ def _symmetrise_pairs(kappa):
     return np.where(own, out.real + 0j, out)
 
 
-
 def _sort_rows(kappa):
     """Sort each row by real part, ties by imaginary part (NumPy's order of
     complex numbers)."""
     return np.sort(kappa, axis=1)
-
 
 
 def _eig_rows(fp, df, q, *, vectors):
@@ -286,7 +276,6 @@ def _eig_rows(fp, df, q, *, vectors):
         w = np.linalg.eigvals(M)
     err = 16 * _EPS * np.sqrt(np.sum(M.real ** 2 + M.imag ** 2, axis=(1, 2)))
     return w, X, op, err
-
 
 
 def _roots(fp, q, *, need_vectors=False, polish=True):
@@ -375,7 +364,6 @@ def _roots(fp, q, *, need_vectors=False, polish=True):
     return (w, vec) if need_vectors else w
 
 
-
 def _cond_frobenius(X):
     """``||X||_F ||X^-1||_F`` per row (>= the 2-norm condition number;
     ``inf`` where ``X`` is numerically singular)."""
@@ -387,7 +375,6 @@ def _cond_frobenius(X):
         c = (np.linalg.norm(X, axis=(1, 2))
              * np.linalg.norm(inv, axis=(1, 2)))
     return np.where(np.isfinite(c), c, np.inf)
-
 
 
 def _seed_slow(df, q, kappa, fixed):
@@ -418,7 +405,6 @@ def _seed_slow(df, q, kappa, fixed):
     return kappa, seeded
 
 
-
 def _separate(kappa, fixed, q):
     """Spread the starting values off the real axis and apart.
 
@@ -431,7 +417,6 @@ def _separate(kappa, fixed, q):
     phase = np.exp(1j * (1.0 + 2.399963 * np.arange(k)))[None, :]
     nudged = kappa * (1 + 1e-6 * phase) + 1e-6 * np.abs(q)[:, None] * phase
     return np.where(fixed, kappa, nudged)
-
 
 
 def _structured_vectors(df, q, kappa):
@@ -453,7 +438,6 @@ def _structured_vectors(df, q, kappa):
     return np.moveaxis(v, -1, -2)          # (nr, 6, k)
 
 
-
 def _normalise(vec):
     """Columns of unit 2-norm with the largest component real > 0."""
     a2 = vec.real * vec.real + vec.imag * vec.imag
@@ -465,11 +449,9 @@ def _normalise(vec):
     return vec * (np.conj(ph) / scale)
 
 
-
 #: Right-hand side of the inverse iteration: generic (no symmetry of the
 #: star can make it orthogonal to a left eigenvector).
 _PROBE = (1.0 + np.arange(6) / 7.0) * np.exp(2.399963j * np.arange(6))
-
 
 
 def _null_vectors(df, fp, q, kappa):
@@ -518,7 +500,6 @@ def _null_vectors(df, fp, q, kappa):
         vec[high] = np.moveaxis(x[..., 0], -1, -2)
     vec = _normalise(vec)
     return np.where(neg[:, None, None], np.conj(vec), vec)
-
 
 
 def _eig_vectors(fp, q, kappa):

@@ -37,7 +37,6 @@ _BLOCK = 8192        # roots per block of the continuation (cache-sized)
 _OMEGA = complex(-0.5, 0.5 * 3 ** 0.5)   # cube root of unity
 
 
-
 def _horner(e, z, p=None, d=None):
     """``g(z)``, ``g'(z)`` of ``g = z^k + sum_j e_j z^j``; z (k, n).
 
@@ -61,12 +60,10 @@ def _horner(e, z, p=None, d=None):
     return p, d
 
 
-
 def _workspace(k, n):
     """Buffers for :func:`_newton` (flat: see :func:`_views`)."""
     return tuple(np.empty(k * n, dtype=t) for t in (complex,) * 3
                  + (float,) * 5)
-
 
 
 def _views(buffers, k, n):
@@ -76,14 +73,12 @@ def _views(buffers, k, n):
     return tuple(b[:k * n].reshape(k, n) for b in buffers)
 
 
-
 def _abs2(x, out, tmp):
     """``|x|^2`` into ``out`` (real arithmetic; ``tmp`` a real buffer)."""
     np.multiply(x.real, x.real, out=out)
     np.multiply(x.imag, x.imag, out=tmp)
     out += tmp
     return out
-
 
 
 def _divide(p, d, out, d2, tmp):
@@ -101,7 +96,6 @@ def _divide(p, d, out, d2, tmp):
     np.reciprocal(d2, out=tmp)
     out *= tmp
     return out
-
 
 
 def _newton(e, z, *, blind=2, extra=3, work=None):
@@ -210,7 +204,6 @@ def _newton(e, z, *, blind=2, extra=3, work=None):
     return _Iterate(z, d2, ok, rlast, z2)
 
 
-
 class _Iterate(NamedTuple):
     """Result of :func:`_newton` (arrays (k, n) but ``ok``)."""
 
@@ -219,7 +212,6 @@ class _Iterate(NamedTuple):
     ok: np.ndarray          # (n,) converged columns
     r: np.ndarray           # last squared relative corrections
     z2: np.ndarray          # |z|^2 of the roots
-
 
 
 def _trusted(e, habs, it):
@@ -261,7 +253,6 @@ def _trusted(e, habs, it):
     return good, good & cond_ok, conv
 
 
-
 def _root_slope(e, de, z):
     """``d kappa / d q = -g_q / g_kappa`` at the roots ``z`` (k, n)."""
     k = z.shape[0]
@@ -271,7 +262,6 @@ def _root_slope(e, de, z):
         gq *= z
         gq += de[j]
     return -gq / d
-
 
 
 def _anchors(e, habs):
@@ -290,7 +280,6 @@ def _anchors(e, habs):
     return _polished(e, habs, z, blind=0, extra=8)
 
 
-
 def _polished(e, habs, z, *, blind, extra, work=None):
     """:func:`_newton` from ``z``, then the checks of :func:`_trusted`: the
     roots, the columns usable as seeds (converged, no root found twice) and
@@ -298,7 +287,6 @@ def _polished(e, habs, z, *, blind, extra, work=None):
     it = _newton(e, z, blind=blind, extra=extra, work=work)
     good, trusted, ok = _trusted(e, habs, it)
     return it.z, ok & good, ok & trusted
-
 
 
 def _hermite(za, ma, zb, mb, h):
@@ -339,7 +327,6 @@ def _hermite(za, ma, zb, mb, h):
     return coef, valid
 
 
-
 def _strides(qs):
     """Strides of the continuation levels for the sorted ``qs > 0``.
 
@@ -364,7 +351,6 @@ def _strides(qs):
     levels = -(-a // (_LEVEL_RATIO.bit_length() - 1))   # ratios <= 16
     return [1 << (a - (a * i) // levels) for i in range(levels + 1)] \
         if levels else [1]
-
 
 
 def _continuation(coefficients, fallback, qs):
@@ -502,13 +488,11 @@ def _continuation(coefficients, fallback, qs):
     return z, perm
 
 
-
 def _sqrt_aligned(x, ref):
     """``sqrt(x)`` with the sign making ``Re(conj(ref) sqrt(x)) >= 0``, so
     that ``ref + sqrt(x)`` does not cancel."""
     r = np.sqrt(x)
     return np.where((ref.real * r.real + ref.imag * r.imag) < 0, -r, r)
-
 
 
 def _quartic(e):

@@ -606,7 +606,6 @@ def _scan(max_depth, step, size):
         yield step + chunk * step
 
 
-
 def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
     """The smallest slab thickness at which the linear slab problem is singular.
 

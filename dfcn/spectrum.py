@@ -202,7 +202,6 @@ class LowQ:
         return (self.D, self.c)[index]
 
 
-
 def _check_fp(fp):
     if not isinstance(fp, FixedPoint):
         raise InputTypeError("fp must be a FixedPoint (see "
@@ -239,7 +238,6 @@ def _roots_direct(fp, df, A, Aabs, q):
     return z
 
 
-
 def _roots_fast(fp, q, key=None):
     """All ``k`` roots for real ``q`` (rows, unsorted) by continuation.
 
@@ -274,7 +272,6 @@ def _roots_fast(fp, q, key=None):
     if np.any(neg):
         out[neg] = np.conj(out[neg])
     return out
-
 
 
 def _q_array(q):
@@ -478,7 +475,6 @@ def _decaying(w, q, m):
     return np.take_along_axis(w, order, axis=1), order
 
 
-
 def low_q(star, p=None, *, anisotropy=None, tilt=None):
     """Exact low-q coefficients ``kappa ~ i c q - D q^2`` (Eq. kab).
 
@@ -521,7 +517,6 @@ def low_q(star, p=None, *, anisotropy=None, tilt=None):
     (True, 0.57735026919)
     """
     return _low_q(_resolve(star, p, anisotropy, tilt))
-
 
 
 def _low_q(fp):
