@@ -15,73 +15,17 @@ subsection of the appendix) are allowed too.  ``n`` must not be a multiple of
 In matrix form ``dF/dz = M F`` with ``M = diag(1/c_j) A`` and ``A`` the
 symmetric circulant ``-1 + (shift terms)``.
 
-Findings (each is checked in ``tests/test_nfold.py``)
-------------------------------------------------------
-* **Diagonal of M.**  The paper prints the diagonal of Eq. matrixm as
-  ``+1/c_j``; Eq. nfold gives ``-1/c_j``, and only with ``-1/c_j`` do the
-  conservation laws Eqs. c2m, s2m hold.  :func:`nfold_star` uses ``-1/c_j``.
-* **Left null vectors.**  ``C2 M = X2 M = 0`` with ``C2_j = c_j^2`` and
-  ``X2_j = c_j sin(j theta)`` for every ``n`` and every set of splitting
-  angles (each splitting conserves momentum): ``sigma_zz = C2 . F`` and
-  ``sigma_xz = X2 . F`` are independent of ``z`` (Newton's laws).
-* **The generalised eigenvector.**  ``M E1 = C`` is solved by
-  ``E1 = b (1, ..., 1) - a C2`` with ``a = c1 / (c1 - c2)`` as in the paper
-  but ``b = a (1 + c1)``, **not** the paper's ``b = a (1 - c1)`` (for
-  ``n = 6``: ``|M E1 - C|`` is 1.0 with the paper's ``b``, 4e-16 with
-  ``b = a (1 + c1)``).  Derivation: ``A E1 = C2 = (1 + cos 2 j theta)/2``
-  and ``A`` has eigenvalue ``1/c1 - 1`` on constants and ``c2/c1 - 1`` on
-  ``cos 2 j theta``; ``1 - c2 = 2 (1 - c1)(1 + c1)``.  ``E1`` is defined up to
-  adding multiples of ``C``.
-* **Pairing of eigenvalues.**  The symmetry ``z -> -z``,
-  ``F_j -> F_{n/2 - j}`` exists only for even ``n`` (``n = 2 mod 4``):
-  then the nonzero eigenvalues of ``M_s`` come in pairs ``+-lambda``.  For
-  odd ``n`` ``n/2 - j`` is not an index, the star is not up-down symmetric
-  and the eigenvalues are **not** paired: ``M_s`` has the eigenvalues
-  ``{-5}`` for ``n = 5``, ``{-2.32596, 4.43588}`` for ``n = 7`` and
-  ``{-5.86283, -1.68323, 1.85146}`` for ``n = 9`` besides the two zeros.
-  The paper's "half of the eigenvectors grow" holds for even ``n`` only;
-  ``n = 5`` has no growing mode at all (yet its densities still turn
-  negative, through the ``z C`` term).
-* **n = 3.**  ``c1 = -1/2``: a "splitting" at 120 degrees needs negative
-  intensities (``f' = f / (2 c1) = -f``), so the model is unphysical.
-  Mathematically ``C2`` and ``X2`` are still left null vectors, but the zero
-  eigenvalue is semisimple (no ``E1``: ``A E1 = C2`` has no solution because
-  ``sum_j c_j^3 = 3/4 != 0``) and ``M_s`` has eigenvalues ``0`` and ``3``.
-  It is accepted, flagged by ``NFoldStar.physical = False``.
-* **Negative densities.**  For every physical ``n`` the slab develops
-  ``F_j < 0`` once it is deeper than the first *critical depth* ``d_c(n)``,
-  where the two-point problem is singular (:func:`nfold_critical_depth`).
-  Below ``d_c`` the solution is a convergent sum over generations of
-  splittings of nonnegative terms, so the threshold is the same for *every*
-  nonnegative load (:func:`nfold_negativity_depth` finds it independently by
-  bisection on the sign of the solution; the tests use vertical, asymmetric
-  and two-sided loads).  Values (30-digit mpmath roots agree to 1e-15):
-
-  ====  =========   ====  =========   ====  =========
-  n     d_c         n     d_c         n     d_c
-  ====  =========   ====  =========   ====  =========
-  5     0.496995    9     3.509662    14    9.799209
-  6     1.156365    10    4.583365    15    11.351297
-  7     1.776597    11    5.684879    17    14.840622
-  3     none [1]_   13    8.299187    18    16.771220
-  ====  =========   ====  =========   ====  =========
-
-  .. [1] ``n = 3``: the vertical load gives ``F_1(0) < 0`` at any depth.
-
-  For ``n = 6`` (the vertical 6-fold star without fusion, the same ODE as
-  ``dfcn.boltzmann(P, fusion=False)`` with ``Star("vertical")``)
-  ``d_c = 1.156365``, larger than the horizontal star's ``sqrt(3)/2 =
-  0.866`` of Sec. 3: that bound is specific to the horizontal orientation
-  and does not carry over to the vertical one.  (The same singular-depth
-  criterion applied to ``dfcn.boltzmann(P, fusion=False)`` with
-  ``Star("horizontal")``, horizontal rows eliminated, gives exactly
-  ``sqrt(3)/2``, and with ``Star("vertical")`` exactly ``1.156365``.)
+The paper's Eq. matrixm and its generalised eigenvector are checked
+against Eq. nfold here (two slips of the paper are corrected: the
+sign of the diagonal of M and the constant b of E1), and the critical
+depths are tabulated: see ``docs/nfold.md``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
 import numbers
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import brentq
@@ -226,6 +170,11 @@ def nfold_star(n, *, splittings=1):
     hence the factor ``1 / (2 c_1)`` of Eq. nfold.  The paper prints the
     diagonal of ``M`` as ``+1/c_j``; the equation gives ``-1/c_j``, which is
     what is returned (only then are ``C2`` and ``X2`` left null vectors).
+
+    Examples
+    --------
+    >>> nfold_star(6)
+    NFoldStar(n=6, splittings=(1,), physical=True)
     """
     n = _check_n(n)
     ks = _check_splittings(n, splittings)
@@ -343,6 +292,12 @@ def nfold_modes(star, *, splittings=1):
     ``ker A``, true for ``n >= 5``.  The remaining ``n - 4`` eigenvalues are
     simple and nonzero; their eigenvectors are taken from ``numpy.linalg.eig``
     after discarding the four eigenvalues closest to zero.
+
+    Examples
+    --------
+    >>> m = nfold_modes(6)
+    >>> m.star.n, m.eigenvalues.shape
+    (6, (2,))
     """
     star = _as_nfold(star, splittings)
     null = np.stack([star.c, star.s], axis=1)
@@ -431,6 +386,12 @@ def nfold_symmetric_block(star, *, splittings=1):
     (``c_{n/2-j} = -c_j``), so the nonzero eigenvalues are paired
     ``+-lambda``.  For odd ``n`` there is no such symmetry and no pairing
     (``NFoldSymmetricBlock.paired`` is False).
+
+    Examples
+    --------
+    >>> b = nfold_symmetric_block(6)
+    >>> b.eigenvalues.real.round(6)[:2]
+    array([-3.,  3.])
     """
     star = _as_nfold(star, splittings)
     n = star.n
@@ -596,6 +557,12 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     and arbitrarily deep slabs neither overflow nor lose the modes that
     matter near either face.  The ``n`` boundary conditions (entering
     densities at each face) fix the ``n`` amplitudes.
+
+    Examples
+    --------
+    >>> s = nfold_slab(6, 0.5, [1.0, 0.0, 0.0])
+    >>> s(np.array([0.0, 0.5])).shape
+    (6, 2)
     """
     star = _as_nfold(star, splittings)
     depth = real_scalar("depth", depth, low=0.0, high=1e15, low_open=True,
@@ -604,6 +571,39 @@ def nfold_slab(star, depth, top, bottom=None, *, splittings=1):
     top = _load(star, "top", top, star.top)
     bottom = _load(star, "bottom", bottom, star.bottom)
     return _solve_slab(nfold_modes(star), depth, top, bottom)
+
+
+#: Largest number of points of a depth scan (work and memory bounded).
+_SCAN_MAX = 1_000_000
+#: Largest slab thickness scanned (splitting lengths).
+_DEPTH_MAX = 1e6
+
+
+def _scan_range(max_depth, step):
+    """Checked ``max_depth`` and ``step`` of a depth scan."""
+    max_depth = real_scalar("max_depth", max_depth, low=0.0, high=_DEPTH_MAX,
+                            low_open=True,
+                            allowed=f"in (0, {_DEPTH_MAX:g}] (splitting "
+                                    "lengths)")
+    step = real_scalar("step", step, low=0.0, low_open=True,
+                       allowed=">= max_depth / 1e6 and > 0")
+    if max_depth / step > _SCAN_MAX:
+        raise ValueError(f"step must be >= max_depth / {_SCAN_MAX:g} = "
+                         f"{max_depth / _SCAN_MAX:g} (at most {_SCAN_MAX:g} "
+                         f"scan points); got step = {step!r}")
+    return max_depth, step
+
+
+def _scan(max_depth, step, size):
+    """The depths ``step, 2 step, ...`` up to ``max_depth`` (as
+    ``np.arange(step, max_depth + step / 2, step)``, and ``max_depth``
+    itself if that is empty), in chunks of about ``size``."""
+    n = math.ceil((max_depth + step / 2 - step) / step)
+    if n <= 0:
+        yield np.array([max_depth])
+        return
+    for chunk in np.array_split(np.arange(n), max(1, n // size)):
+        yield step + chunk * step
 
 
 def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
@@ -625,19 +625,22 @@ def nfold_critical_depth(star, *, splittings=1, max_depth=50.0, step=0.01):
         :func:`nfold_slab`), or ``inf`` if there is none in the range.  As
         ``d`` approaches it the slab solution diverges for any load: the
         "persistence length" beyond which the linear theory fails.
+
+    Examples
+    --------
+    >>> round(nfold_critical_depth(6), 10)
+    1.1563651472
     """
     star = _as_nfold(star, splittings)
-    max_depth = real_scalar("max_depth", max_depth, low=0.0, low_open=True)
-    step = real_scalar("step", step, low=0.0, low_open=True)
+    max_depth, step = _scan_range(max_depth, step)
     modes = nfold_modes(star)
 
     def det(d):
         # Real up to rounding: the basis is real or closed under conjugation.
         return np.linalg.det(_boundary_matrices(modes, d)).real
 
-    grid = np.arange(step, max_depth + step / 2, step)
     prev = None
-    for chunk in np.array_split(grid, max(1, grid.size // 256)):
+    for chunk in _scan(max_depth, step, 256):
         d = chunk if prev is None else np.concatenate([[prev[0]], chunk])
         vals = det(d) if prev is None else np.concatenate([[prev[1]], det(chunk)])
         idx = np.flatnonzero(np.sign(vals[1:]) != np.sign(vals[:-1]))
@@ -695,6 +698,11 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
     analogy).  So ``d*`` equals the critical depth for *every* nonnegative
     load; this function finds it independently, by bisection on the sign of
     the solution.
+
+    Examples
+    --------
+    >>> round(nfold_negativity_depth(6, [1.0, 0.0, 0.0]), 8)
+    1.15636515
     """
     star = _as_nfold(star, splittings)
     top = _load(star, "top", top, star.top)
@@ -702,15 +710,14 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
     if not (np.any(top > 0) or np.any(bottom > 0)):
         raise ValueError("top and bottom loads must not all vanish (the "
                          "zero solution is never negative)")
-    max_depth = real_scalar("max_depth", max_depth, low=0.0, low_open=True)
-    step = real_scalar("step", step, low=0.0, low_open=True)
+    max_depth, step = _scan_range(max_depth, step)
     xtol = real_scalar("xtol", xtol, low=0.0, low_open=True)
     modes = nfold_modes(star)
     if _has_negative(modes, xtol, top, bottom):
         return 0.0
     lo = xtol
     hi = None
-    for d in np.arange(step, max_depth + step / 2, step):
+    for d in (d for chunk in _scan(max_depth, step, 256) for d in chunk):
         if _has_negative(modes, d, top, bottom):
             hi = d
             break
@@ -723,7 +730,7 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
             hi = mid
         else:
             lo = mid
-    return 0.5 * (lo + hi)
+    return float(0.5 * (lo + hi))
 
 
 # --------------------------------------------------------------------------
@@ -773,6 +780,12 @@ def nfold_most_unstable_mode(n, *, max_angle=np.pi / 3):
     grows, and the eigenvalue grows (roughly like ``1/min_j |c_j|``, i.e.
     ``~ n / (2 pi)`` for ``n = 2 mod 4``): the rows of ``M`` are divided by
     ``c_j``, so near-horizontal directions dominate the spectrum.
+
+    Examples
+    --------
+    >>> u = nfold_most_unstable_mode(6)
+    >>> round(u.eigenvalue, 12), round(u.peak, 12)
+    (3.0, 2.094395102393)
     """
     n = _check_n(n)
     max_angle = real_scalar("max_angle", max_angle, low=0.0, high=np.pi / 2,

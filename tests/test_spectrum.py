@@ -15,13 +15,18 @@ import pytest
 import dfcn
 from dfcn.fixed import fixed_point, poisson_ratios
 from dfcn.linear import fourier_operator
-from dfcn.spectrum import (DecayingModes, LowQ, _bivariate, _roots,
-                           _sort_rows, decaying_modes, low_q,
+from dfcn import _charpoly, _deflation, _polyroots
+from dfcn.spectrum import (DecayingModes, LowQ, decaying_modes, low_q,
                            spectrum)
 from dfcn.star import Star
 from _mpjac import mp_jacobian
 
+# (dfcn.spectrum is the function; the module is reached by importlib.)
 spectrum_module = importlib.import_module("dfcn.spectrum")
+# The accurate path (batched eig + structured polishing), the reference the
+# fast path is compared with.
+_roots, _sort_rows = _deflation._roots, _deflation._sort_rows
+_bivariate = _charpoly._bivariate
 
 DPS = 40
 P_GRID = [1 + 1e-6, 1.001, 1.1, 2.0, 3.0, 10.0, 1e3]
@@ -476,40 +481,94 @@ def test_hvspectrum_peak_near_2_5():
 # Input validation
 # --------------------------------------------------------------------------
 
-def test_value_errors():
-    fp = fixed_point("horizontal", 2.0)
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [1.0, np.nan])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [np.inf])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0, [[1.0, 2.0]])
-    with pytest.raises(ValueError, match="q"):
-        spectrum("horizontal", 2.0)
-    with pytest.raises(ValueError, match="p"):
-        spectrum("horizontal", 0.0, [1.0])
-    with pytest.raises(ValueError, match="p"):
-        spectrum("horizontal", -1.0, [1.0])
-    with pytest.raises(ValueError, match="orientation"):
-        spectrum("diagonal", 2.0, [1.0])
-    with pytest.raises(ValueError, match="orientation"):
-        spectrum(0.5, 2.0, [1.0])
-    with pytest.raises(ValueError, match="p"):
-        low_q("horizontal")
-    with pytest.raises(ValueError, match="anisotropy"):
-        low_q("horizontal", None, anisotropy=-1.0)
-    with pytest.raises(ValueError, match="nonzero"):
-        decaying_modes(fp, [0.0, 1.0])
-    with pytest.raises(ValueError, match="FixedPoint"):
-        decaying_modes("horizontal", [1.0])
-    with pytest.raises(ValueError, match="q"):
-        decaying_modes(fp, ["a"])
+_FP = fixed_point("horizontal", 2.0)
+_Q = "(finite real wavenumbers, |q| <= 1e100)"
 
 
-def test_public_api_exported():
-    assert dfcn.spectrum is spectrum
-    assert dfcn.low_q is low_q
-    assert dfcn.decaying_modes is decaying_modes
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: spectrum("horizontal", 2.0, [1.0, np.nan]), ValueError,
+     f"q must hold finite values only {_Q}"),
+    (lambda: spectrum("horizontal", 2.0, [np.inf]), ValueError,
+     f"q must hold finite values only {_Q}"),
+    (lambda: spectrum("horizontal", 2.0, [[1.0, 2.0]]), ValueError,
+     "q must be a scalar or a 1-dimensional array of real wavenumbers; got "
+     "shape (1, 2)"),
+    (lambda: spectrum("vertical", 2, [[1, 2], [3]]), TypeError,
+     f"q must be an array of real numbers {_Q}; got [[1, 2], [3]]"),
+    (lambda: spectrum("vertical", 2, [1 + 1j]), TypeError,
+     f"q must be an array of real numbers {_Q}; got [(1+1j)]"),
+    (lambda: spectrum("horizontal", 2.0, [1e101]), ValueError,
+     "q must satisfy |q| <= 1e100 (the eigenvalues grow like q); got max "
+     "|q| = 1e+101"),
+    (lambda: spectrum("horizontal", 2.0), ValueError,
+     "q (array of real wavenumbers) is required"),
+    (lambda: spectrum("diagonal", 2.0, [1.0]), ValueError,
+     "orientation must be 'horizontal', 'vertical' or a finite angle phi in "
+     "radians; got 'diagonal'"),
+    (lambda: spectrum("vertical", 1e5, [1.0]), ValueError,
+     "p = 100000.0 is too anisotropic for the linear theory (anisotropy A = "
+     "23.025850929940454): the density ratio max P / min P must stay <= "
+     "1e16 (1e-8 <= p <= 1e8 for the horizontal star, 1e-4 <= p <= 1e4 for "
+     "the vertical one, A <= 18.42)"),
+    (lambda: low_q("horizontal"), ValueError,
+     "give either p (> 0: P1 on the unsheared fixed line) or anisotropy (>= "
+     "0, optionally with tilt in radians), not both; tilt only with "
+     "anisotropy"),
+    (lambda: low_q("horizontal", None, anisotropy=-1.0), ValueError,
+     "anisotropy must be >= 0; got -1.0"),
+    (lambda: decaying_modes(_FP, [0.0, 1.0]), ValueError,
+     "q must be nonzero: at q = 0 two modes are neutral (kappa = 0, force "
+     "balance), so no mode set decays"),
+    (lambda: decaying_modes("horizontal", [1.0]), TypeError,
+     "fp must be a FixedPoint (see dfcn.fixed_point); got str"),
+    (lambda: decaying_modes(_FP, ["a"]), TypeError,
+     f"q must be an array of real numbers {_Q}; got ['a']"),
+    (lambda: decaying_modes(_FP, [1.0], polish="no"), TypeError,
+     "polish must be True or False; got 'no'"),
+])
+def test_rejected_input_names_parameter_and_range(call, error, message):
+    with pytest.raises(error) as info:
+        call()
+    assert str(info.value) == message
+    assert isinstance(info.value, ValueError)   # (TypeErrors too)
+
+
+def test_spectrum_result_behaves_as_its_array():
+    """Spectrum is a result with named fields that callers can still use as
+    the array kappa (np.asarray, indexing, shape, arithmetic, ufuncs)."""
+    q = np.array([0.1, 1.0, 3.0])
+    s = spectrum("vertical", 2.0, q)
+    assert isinstance(s, dfcn.Spectrum)
+    assert s.q is not None and np.array_equal(s.q, q)
+    assert s.fixed_point.p == 2.0 and s.fixed_point.star == Star("vertical")
+    k = np.asarray(s)
+    assert k is s.kappa and k.shape == s.shape == (3, 6) and len(s) == 3
+    assert np.array_equal(s[1], k[1]) and np.array_equal(s[:, 0], k[:, 0])
+    assert np.array_equal(s - s, np.zeros_like(k))
+    assert np.array_equal(np.conj(s), np.conj(k))
+    assert np.array_equal(s.real, k.real) and np.array_equal(s.imag, k.imag)
+    assert np.array_equal(np.array([row for row in s]), k)
+
+
+def test_many_wavenumbers_are_solved_in_blocks(monkeypatch):
+    """Beyond the block size the wavenumbers are solved block by block
+    (memory bounded); the result is the same to the accuracy contract."""
+    q = np.r_[np.geomspace(1e-3, 1e3, 700), -np.linspace(0.01, 10, 300)]
+    rng = np.random.default_rng(3)
+    q = q[rng.permutation(q.size)]
+    whole = spectrum("vertical", 2.0, q)
+    modes = decaying_modes(fixed_point("vertical", 2.0), q, polish=False)
+    monkeypatch.setattr(spectrum_module, "_CHUNK", 128)
+    blocks = spectrum("vertical", 2.0, q)
+    assert np.max(_rel_rows(whole.kappa, blocks.kappa)) < 1e-13
+    fp = fixed_point("vertical", 2.0)
+    mb = decaying_modes(fp, q, polish=False)
+    # (blocks below 512 wavenumbers take plain eig: its absolute bound)
+    bound = 1e3 * 16 * np.finfo(float).eps * _norm_M(fp, q)
+    assert np.all(np.abs(mb.kappa - modes.kappa).max(axis=1) <= bound)
+    overlap = np.abs(np.einsum("qnm,qnm->qm", modes.vectors.conj(),
+                               mb.vectors))
+    assert np.all(np.abs(overlap - 1) < 1e-10)
 
 
 # --------------------------------------------------------------------------
@@ -729,11 +788,11 @@ def test_quartic_seeds_random_polynomials():
                                roots[2, :100].real + 0j,
                                roots[3, :100].real + 0j])
     e = np.stack([np.poly(r)[::-1][:4] for r in roots.T], axis=1)
-    z = spectrum_module._quartic(e)
-    it = spectrum_module._newton(e, z, blind=2, extra=6)
+    z = _polyroots._quartic(e)
+    it = _polyroots._newton(e, z, blind=2, extra=6)
     habs = np.abs(e)
     habs = np.concatenate([habs, np.ones((1, habs.shape[1]))])
-    _, _, ok = spectrum_module._trusted(e, habs, it)
+    _, _, ok = _polyroots._trusted(e, habs, it)
     z = it.z
     assert ok.mean() > 0.99
     for j in np.flatnonzero(ok):
@@ -763,12 +822,12 @@ def test_newton_one_step_acceptance(k):
     habs = np.concatenate([np.abs(e), np.ones((1, e.shape[1]))])
     for delta, passes in ((1e-10, True), (1e-6, False)):
         seed = roots * (1 + delta * np.exp(2j * np.pi * rng.random(roots.shape)))
-        it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+        it = _polyroots._newton(e, seed.copy(), blind=1, extra=0)
         if not passes:
             assert not it.ok.any()
             continue
         assert it.ok.mean() > 0.95
-        good, trusted, _ = spectrum_module._trusted(e, habs, it)
+        good, trusted, _ = _polyroots._trusted(e, habs, it)
         sel = it.ok & trusted
         assert sel.mean() > 0.9
         # rounding bound b of each root, as in _trusted
@@ -796,11 +855,11 @@ def test_newton_one_step_threshold(k):
     roots = np.array([[complex(r) for r in col] for col in exact]).T
     edge = np.sqrt(_EPS / (4 * k * (k - 1)))
     phase = np.exp(2j * np.pi * rng.random(roots.shape))
-    far = spectrum_module._newton(e, roots * (1 + 1.2 * edge * phase),
+    far = _polyroots._newton(e, roots * (1 + 1.2 * edge * phase),
                                   blind=1, extra=0)
     assert not far.ok.any()
     seed = roots * (1 + 0.99 * edge * phase)
-    it = spectrum_module._newton(e, seed.copy(), blind=1, extra=0)
+    it = _polyroots._newton(e, seed.copy(), blind=1, extra=0)
     assert it.ok.all()
     az = np.abs(it.z)
     b = _EPS * sum(habs[j] * az ** j for j in range(k + 1)) / (
@@ -836,29 +895,29 @@ def test_hermite_matches_permuted_rows_and_refuses_ambiguous_ones():
     za, ma = f(qa)
     zb, mb = (np.take_along_axis(v, perm, axis=0) for v in f(qa + h))
     zt = f(qa + 0.3 * h)[0]
-    coef, valid = spectrum_module._hermite(za, ma, zb, mb, h)
+    coef, valid = _polyroots._hermite(za, ma, zb, mb, h)
     assert valid.all()
     seed = np.polynomial.polynomial.polyval(0.3, coef)   # coef (4, k, m)
     err = np.max(np.abs(seed - zt) / np.abs(zt))
     assert err < 1e-6
     # ... O(h^4): a tenth of the width, 1e-4 of the error
-    coef, _ = spectrum_module._hermite(za, ma, *(np.take_along_axis(
+    coef, _ = _polyroots._hermite(za, ma, *(np.take_along_axis(
         v, perm, axis=0) for v in f(qa + 0.1 * h)), 0.1 * h)
     zt = f(qa + 0.03 * h)[0]
     seed = np.polynomial.polynomial.polyval(0.3, coef)
     assert np.max(np.abs(seed - zt) / np.abs(zt)) < 3e-4 * err
     zb2 = zb.copy()
     zb2[1] = zb2[0] + 1e-9 * np.abs(zb2[0])
-    _, valid = spectrum_module._hermite(za, ma, zb2, mb, h)
+    _, valid = _polyroots._hermite(za, ma, zb2, mb, h)
     assert not valid.any()
     # Two predictions clearly nearest the same root (each 16 times nearer
     # it than any other): refused by the permutation check.
     za3 = np.array([[0.0], [1.0], [10.0], [20.0]]) + 0j
     zb3 = np.array([[0.5], [100.0], [10.0], [20.0]]) + 0j
     zero = np.zeros_like(za3)
-    _, valid = spectrum_module._hermite(za3, zero, zb3, zero, np.ones(1))
+    _, valid = _polyroots._hermite(za3, zero, zb3, zero, np.ones(1))
     assert not valid.any()
-    _, valid = spectrum_module._hermite(za3, zero, za3[::-1], zero, np.ones(1))
+    _, valid = _polyroots._hermite(za3, zero, za3[::-1], zero, np.ones(1))
     assert valid.all()
 
 
@@ -885,17 +944,17 @@ def test_continuation_strides():
     for q in (np.geomspace(1e-3, 1e3, 10_000), np.linspace(0.01, 10, 3000),
               np.geomspace(1e-3, 1e3, 129), np.logspace(-8, 3, 3000),
               np.full(5000, 2.0), np.geomspace(1e-3, 1e3, 100)):
-        st = spectrum_module._strides(q)
+        st = _polyroots._strides(q)
         assert st[-1] == 1
         assert all(a % b == 0 and 1 < a // b <= 16 for a, b in zip(st, st[1:]))
         s = st[0]
-        if q.size <= spectrum_module._ANCHOR_ALL:
+        if q.size <= _polyroots._ANCHOR_ALL:
             assert st == [1]
             continue
         lo, hi = q[:-1:s], q[np.minimum(np.arange(s, q.size - 1 + s, s),
                                          q.size - 1)]
         assert np.all(hi - lo <= 0.5 * np.maximum(lo, 1.0))
-    assert spectrum_module._strides(np.geomspace(1e-3, 1e3, 10_000)) == \
+    assert _polyroots._strides(np.geomspace(1e-3, 1e3, 10_000)) == \
         [256, 16, 1]
 
 
@@ -918,14 +977,14 @@ def test_fast_path_dense_through_root_collisions(monkeypatch):
     without the retry), 14 rows of the accurate path (23 without the
     companion-matrix retry)."""
     count = dict(horner=0, anchors=0, roots=0)
-    for name, key, size in (("_horner", "horner", lambda a: a[1].shape[1]),
-                            ("_anchors", "anchors", lambda a: a[0].shape[1]),
-                            ("_roots", "roots", lambda a: np.size(a[1]))):
-        def wrapped(*a, _f=getattr(spectrum_module, name), _k=key, _s=size,
-                    **kw):
+    for mod, name, key, size in (
+            (_polyroots, "_horner", "horner", lambda a: a[1].shape[1]),
+            (_polyroots, "_anchors", "anchors", lambda a: a[0].shape[1]),
+            (spectrum_module, "_roots", "roots", lambda a: np.size(a[1]))):
+        def wrapped(*a, _f=getattr(mod, name), _k=key, _s=size, **kw):
             count[_k] += _s(a)
             return _f(*a, **kw)
-        monkeypatch.setattr(spectrum_module, name, wrapped)
+        monkeypatch.setattr(mod, name, wrapped)
     q = np.linspace(1.2, 3.2, 20001)
     fast = spectrum("vertical", 2.0, q)
     monkeypatch.undo()
@@ -1022,7 +1081,7 @@ def test_det_terms_is_the_permutation_expansion():
     determinant at sample points; and for the real blocks of a fixed point
     its coefficients are the exact sums to the expansion's working
     precision (a double expansion misses that by ~1e-16 of the moduli)."""
-    spectrum_mod = importlib.import_module("dfcn.spectrum")
+    spectrum_mod = _charpoly
     rng = np.random.default_rng(7)
     # Small integers over 8: every product and sum of the rational
     # reference is exact, and so are the doubles up to the last grouping.
@@ -1061,3 +1120,56 @@ def test_det_terms_is_the_permutation_expansion():
              + np.spacing(np.abs(ref)))
     worst = float(np.max(err - bound))
     assert worst <= 0.0, worst
+
+
+# --------------------------------------------------------------------------
+# Any star angle (issue 12): the same physics after relabelling
+# --------------------------------------------------------------------------
+
+def _given_star(angle):
+    """Direction cosines (vx, vz) of theta_n = n pi/3 + angle (40 digits)."""
+    mp.mp.dps = 40
+    th = [n * mp.pi / 3 + mp.mpf(angle) for n in range(6)]
+    return (np.array([float(mp.sin(t)) for t in th]),
+            np.array([float(mp.cos(t)) for t in th]))
+
+
+@pytest.mark.parametrize("angle", [0.2, -0.3 + np.pi / 3, 1.0, -2.9, 40.0,
+                                   -0.3 - 2 * np.pi / 3])
+def test_any_angle_gives_the_spectrum_of_its_own_directions(angle):
+    """Independent check: the fixed point of Star(angle), relabelled to the
+    given directions, is a fixed point there, its stress is the given
+    star's, and the eigenvalues of M(q) built directly from the given
+    (unreduced) directions are ``spectrum(Star(angle), p, q)`` (at ``-q``
+    for a mirrored star: x -> -x)."""
+    star, p = Star(angle), 2.0
+    fp = fixed_point(star, p)
+    vx, vz = _given_star(angle)
+    P = fp.P[list(star.relabel)]
+    assert np.abs(dfcn.boltzmann(P)).max() < 1e-14 * P.max()
+    sig = dfcn.stress(star, fp.P)
+    sign = -1.0 if star.mirrored else 1.0
+    assert np.isclose(np.sum(vx * vz * P), sign * sig.sigma_xz,
+                      rtol=1e-13, atol=1e-14)
+    assert np.isclose(np.sum(vz * vz * P), sig.sigma_zz, rtol=1e-13)
+    q = np.array([0.1, 0.7, 2.0, 9.0])
+    J = dfcn.boltzmann_jacobian(P)
+    M = (J[None] - 1j * q[:, None, None] * np.diag(vx)[None]) / vz[None, :, None]
+    ref = np.linalg.eigvals(M)
+    ours = spectrum(star, p, sign * q)
+    for i in range(q.size):
+        assert _match_error(ours[i], [mp.mpc(z) for z in ref[i]]) < 1e-11
+
+
+@pytest.mark.parametrize("phi", [-0.3, -0.1])
+def test_star_at_phi_and_phi_plus_pi_over_3_agree(phi):
+    a, b = Star(phi), Star(phi + np.pi / 3)
+    fa, fb = fixed_point(a, 3.0), fixed_point(b, 3.0)
+    assert np.allclose(fa.P, fb.P, rtol=1e-13)
+    assert b.relabel == (1, 2, 3, 4, 5, 0)
+    q = np.geomspace(1e-3, 1e2, 50)
+    assert np.max(_rel_rows(spectrum(a, 3.0, q).kappa,
+                            spectrum(b, 3.0, q).kappa)) < 1e-12
+    la, lb = low_q(a, 3.0), low_q(b, 3.0)
+    assert np.isclose(la.D, lb.D, rtol=1e-12) and np.isclose(la.c, lb.c,
+                                                            rtol=1e-12)
