@@ -47,7 +47,6 @@ _MAX_HALVINGS = 6
 _MAX_NODES = 400_000        # eigen-solves of one grid (memory / time guard)
 _CHUNK = 6_000_000          # complex entries of one evaluation block
 _N_RAYS = 12
-_DEBUG = False
 _STRESS = ((2, 2), (0, 0), (1, 1), (0, 1), (0, 2), (1, 2))   # zz xx yy xy xz yz
 
 
@@ -72,13 +71,13 @@ class _Level:
 
     __slots__ = ("h", "radius", "I", "J", "kappa", "C")
 
-    def __init__(self, h, nr):
+    def __init__(self, h, nr, nm):
         self.h = h
         self.radius = 0.0
         self.I = np.empty(0, np.int64)
         self.J = np.empty(0, np.int64)
-        self.kappa = np.empty((0, modes._M), complex)
-        self.C = np.empty((0, nr, modes._M), complex)
+        self.kappa = np.empty((0, nm), complex)
+        self.C = np.empty((0, nr, nm), complex)
 
 
 class GridSolver:
@@ -108,11 +107,11 @@ class GridSolver:
         else:
             self.W = np.concatenate([ws, np.eye(20)])
         self.n_env = 1 if rows == "sigma_zz" else 6     # rows of the estimate
-        self.perm = modes.symmetry_permutations(fp).get("my")
-        self.top = np.arange(modes._M)
-        # Slow fronts: slopes and diffusion constants over the azimuths.
-        az = np.linspace(0.0, np.pi, 37)
-        _, _, B1, B2 = modes.slow_operators(fp, az)
+        # Slow fronts: slopes and diffusion constants over the azimuths
+        # (offset from a = pi/2, where two branches of symmetric fixed
+        # points cross and the eigenvectors of B1 are not defined).
+        az = (np.arange(36) + 0.5) * (np.pi / 36)
+        self.X, YX, B1, B2 = modes.slow_operators(fp, az)
         c, A = np.linalg.eig(B1)
         d = np.einsum("akl,alm,amk->ak", np.linalg.inv(A), B2, A)
         if np.any(d.real >= 0):
@@ -123,10 +122,10 @@ class GridSolver:
                 "(p > 1 on the symmetric lines)")
         self.c_max = float(np.abs(c.imag).max())
         self.D_max = float((-d.real).max())
-        self.kappa0, self.B0, self.phi0 = zero_fit(fp, self.a, self.width)
-        self.C0 = self.W @ self.B0
-        sw = ws @ self.B0.sum(axis=1).real
+        kappa0, B0, self.phi0 = zero_fit(fp, self.a, self.width)
+        sw = ws @ B0.sum(axis=1).real
         self.force = (float(sw[0]), float(sw[4]), float(sw[5]))   # z, x, y
+        self._setup(fp, kappa0, B0)
         # Rays for the cut-off.
         self.q_top = 2 * math.sqrt(720.0) / self.width
         e = np.arange(-24, math.ceil(4 * math.log2(self.q_top)) + 1)
@@ -140,6 +139,12 @@ class GridSolver:
             qq.shape + (self.n_env, -1))
         self.levels = {}
         self.n_solves = qq.size
+
+    def _setup(self, fp, kappa0, B0):
+        """The ten decaying modes: top fit, mirror symmetry, ``q = 0``."""
+        self.perm = modes.symmetry_permutations(fp).get("my")
+        self.top = np.arange(modes._M)
+        self.kappa0, self.C0 = kappa0, self.W @ B0
 
     # -- spectral data ------------------------------------------------------
 
@@ -161,7 +166,8 @@ class GridSolver:
         """Level ``k`` extended to all half-plane nodes with ``|q| <= radius``."""
         lev = self.levels.get(k)
         if lev is None:
-            lev = self.levels[k] = _Level(2.0 ** -k, self.W.shape[0])
+            lev = self.levels[k] = _Level(2.0 ** -k, self.W.shape[0],
+                                          self.C0.shape[1])
         if radius <= lev.radius:
             return lev
         h = lev.h
@@ -177,8 +183,8 @@ class GridSolver:
                 f"the wavevector grid would need {i.size:.3g} eigen-solves "
                 f"(limit {_MAX_NODES:.0e}); use a larger rtol, a narrower "
                 "x-y window or smaller depths")
-        kappa = np.empty((i.size, modes._M), complex)
-        C = np.empty((i.size, self.W.shape[0], modes._M), complex)
+        kappa = np.empty((i.size, self.C0.shape[1]), complex)
+        C = np.empty((i.size, self.W.shape[0], self.C0.shape[1]), complex)
         done = np.zeros(i.size, bool)
         # Nested ladder: even nodes from the coarser level.
         prev = self.levels.get(k - 1)
@@ -313,9 +319,6 @@ class GridSolver:
                 qmax[sel] = Q
             err = alias + trunc + noise
             target = self.rtol * scale
-            if _DEBUG:
-                print("k", k, "Q", qmax, "alias", alias, "trunc", trunc,
-                      "noise", noise, "scale", scale)
             bad = err > target
             short = bad & (trunc > 0.5 * target) & (tol_abs > 0.3 * target)
             tol_abs = np.where(short, 0.3 * target, tol_abs)
@@ -389,3 +392,33 @@ class GridSolver:
             probe = np.abs(grid[inside <= R[s]]).max()
             scale[s] = max(np.abs(fld[0]).max(), probe)
         return out, alias, noise, scale, grid_ann
+
+
+class SlowSolver(GridSolver):
+    """The six-mode slow theory on the same grid: ``Q = G(q) X exp(z K(q))
+    phi0`` with the second-order generator ``K = q B1(a) + q^2 B2(a)``
+    (:func:`._icosa_modes.slow_operators`) and the load's charges
+    ``phi0``; the fast modes are dropped (the large-depth form)."""
+
+    def _setup(self, fp, kappa0, B0):
+        self.perm = None
+        _, _, B1, B2 = modes.slow_operators(fp, [0.0, np.pi / 2, np.pi / 4])
+        self.B1x, self.B1y = B1[0], B1[1]
+        self.B2xx, self.B2yy = B2[0], B2[1]
+        self.B2xy = B2[2] - 0.5 * (B2[0] + B2[1])      # (cross term) / 2
+        self.kappa0 = np.zeros(6, complex)
+        self.C0 = (self.W @ self.X * self.phi0).astype(complex)
+
+    def _modes(self, qx, qy):
+        K = (qx[:, None, None] * self.B1x + qy[:, None, None] * self.B1y
+             + (qx * qx)[:, None, None] * self.B2xx
+             + (qy * qy)[:, None, None] * self.B2yy
+             + (2 * qx * qy)[:, None, None] * self.B2xy)
+        lam, A = np.linalg.eig(K)
+        return qx, qy, lam, A
+
+    def _coeffs(self, qx, qy, lam, A):
+        c = np.linalg.solve(A, np.broadcast_to(self.phi0.astype(complex),
+                                               (qx.size, 6))[:, :, None])[:, :, 0]
+        c *= (self._g(np.hypot(qx, qy)) / self._g(np.zeros(1)))[:, None]
+        return lam, np.einsum("rn,nl,qlm,qm->qrm", self.W, self.X, A, c)

@@ -9,11 +9,13 @@ diag(c) A^-1`` (``c_k = i gamma_k``) and ``d_k = (A^-1 B2 A)_kk``
 ``q = q (cos a, sin a)``:
 
     p(r, z) ~ (2 pi)^-2 int_0^2pi da sum_k U_k(a) F(u_k, beta_k),
-    U_k = X A_k (A^-1 phi0)_k,  u_k = r . e_a + gamma_k z,  beta_k = -d_k z,
+    U_k = X A_k (A^-1 phi0)_k,  u_k = r . e_a + gamma_k z,
+    beta_k = w^2 / 4 - d_k z,
     F(u, beta) = int_0^inf q exp(i q u - beta q^2) dq
                = (1 + i sqrt(pi) t w(t)) / (2 beta),  t = u / (2 sqrt(beta)),
 
-``w`` the Faddeeva function.  The azimuthal integral is the periodic
+``w`` the Faddeeva function (the load's exact transform ``exp(-q^2 w^2/4)``
+is kept in ``beta``; it is ``o(1)`` of ``-d z`` as ``z -> inf``).  The azimuthal integral is the periodic
 trapezoid rule (spectrally accurate), over half the circle using
 ``integrand(a + pi) = conj(integrand(a))``; its error is estimated by the
 sum on every other node.
@@ -48,12 +50,16 @@ def _kernel(u, beta):
     return (1 + 1j * math.sqrt(math.pi) * t * wofz(t)) / (2 * beta)
 
 
-def _sum(fp, W, phi0, x, y, z, na):
-    """Trapezoid sums with ``na`` and ``na/2`` nodes: (nrow, ny, nx) each."""
-    a = np.arange(na // 2) * (2 * np.pi / na)
+def _sum(fp, W, phi0, width, x, y, z, na):
+    """Trapezoid sums with ``na`` and ``na/2`` nodes: (nrow, ny, nx) each.
+
+    The nodes are offset by half a step: two slow branches cross at
+    ``a = pi/2`` (and its images), where the eigenvectors of ``B1`` are not
+    defined; off it they are analytic and so is the integrand."""
+    a = (np.arange(na // 2) + 0.5) * (2 * np.pi / na)
     gamma, d, XA, Ai = slow_data(fp, a)
     U = np.einsum("rn,ank,ak->akr", W, XA, Ai @ phi0)         # (na/2, 6, nrow)
-    beta = -d * z
+    beta = width * width / 4 - d * z
     out = np.zeros((2, W.shape[0], y.size, x.size))
     per = max(1, 2_000_000 // (6 * x.size * y.size))
     for s in range(0, a.size, per):
@@ -69,10 +75,10 @@ def _sum(fp, W, phi0, x, y, z, na):
     return out * (2 * (2 * np.pi / na) / (4 * np.pi ** 2))
 
 
-def large_depth(fp, W, phi0, x, y, z, rtol):
+def large_depth(fp, W, phi0, width, x, y, z, rtol):
     """The large-depth fields (nrow, nz, ny, nx) and the azimuthal
     quadrature error (absolute, of row 0) per depth."""
-    _, d, _, _ = slow_data(fp, np.linspace(0, np.pi, 37))
+    _, d, _, _ = slow_data(fp, (np.arange(36) + 0.5) * (np.pi / 36))
     D_min = float((-d.real).min())
     rmax = float(np.hypot(np.abs(x).max(), np.abs(y).max()))
     out = np.empty((W.shape[0], z.size, y.size, x.size))
@@ -80,7 +86,7 @@ def large_depth(fp, W, phi0, x, y, z, rtol):
     for iz, zz in enumerate(z):
         na = 4 * math.ceil((64 + 8 * rmax / math.sqrt(D_min * zz)) / 4)
         while True:
-            f, f2 = _sum(fp, W, phi0, x, y, zz, na)
+            f, f2 = _sum(fp, W, phi0, width, x, y, zz, na)
             e = float(np.abs(f[0] - f2[0]).max())
             if e <= 0.1 * rtol * np.abs(f[0]).max() or na >= _MAX_AZ:
                 break

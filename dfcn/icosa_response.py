@@ -308,8 +308,9 @@ class IcosaLargeDepth:
     sigma_xx, sigma_yy, sigma_xy, sigma_xz, sigma_yz : ndarray or None
     P : ndarray, shape (20, nz, ny, nx), or None
     error_estimate : ndarray, shape (nz,)
-        Azimuthal quadrature error of ``sigma_zz`` relative to its maximum
-        (the error of the form itself, not its distance from the response).
+        Error of the computed form (not its distance from the response),
+        relative to ``max |sigma_zz|``: as :attr:`IcosaResponse.error_estimate`
+        for ``form="slow"``, the azimuthal quadrature for ``"closed"``.
     charges : ndarray, shape (6,)
         ``phi0`` of the load (as :attr:`IcosaResponse.charges`).
     force_z : float
@@ -331,23 +332,35 @@ class IcosaLargeDepth:
     force_z: float
 
 
-def icosa_large_depth(fixed_point, load, x, y, z, *, rtol=1e-6,
+def icosa_large_depth(fixed_point, load, x, y, z, *, form="slow", rtol=1e-6,
                       fields="sigma_zz"):
     """The large-depth form of :func:`icosa_response` (from :func:`icosa_low_q`).
 
-    Keeps the six slow branches ``kappa_k(q, a) = c_k(a) q + d_k(a) q^2``
-    (Eq. kab for every azimuth ``a`` of the wavevector) acting on the load's
-    conserved charges, and does the radial ``q`` integral in closed form
-    (Faddeeva function), leaving a smooth azimuthal integral::
+    At large depth only ``|q| ~ z^-1/2`` matter: the four fast decaying
+    modes are gone and the six slow branches (Eq. kab for every azimuth
+    ``a`` of the wavevector) act on the load's conserved charges ``phi0``.
+
+    ``form="slow"``: the six-mode second-order theory,
+    ``Q(q, z) = G(q) X exp(z (q B1(a) + q^2 B2(a))) phi0`` (``X = P w``,
+    ``B1``, ``B2`` the operators of :func:`icosa_low_q`, ``G`` the load's
+    Gaussian), summed on the same grid and with the same error control as
+    :func:`icosa_response`.
+
+    ``form="closed"``: its ``z -> inf`` limit with the branches decoupled,
+    ``kappa_k = c_k q + d_k q^2``, ``c_k = i gamma_k``, the radial integral
+    done in closed form (Faddeeva ``w``), leaving a smooth azimuthal
+    integral (the 3D analogue of Eq. responselargez)::
 
         p(r, z) ~ (2 pi)^-2 int_0^2pi da sum_k U_k(a) F(r . e_a + gamma_k z,
-                                                      -d_k z),
-        F(u, beta) = (1 + i sqrt(pi) t w(t)) / (2 beta), t = u / (2 sqrt beta),
+                                                      w^2 / 4 - d_k z),
+        F(u, beta) = (1 + i sqrt(pi) t w(t)) / (2 beta), t = u / (2 sqrt beta).
 
-    ``c_k = i gamma_k``.  Unlike the two Gaussian peaks of 2D, each branch
-    gives a front on the cone ``r . e_a = -gamma_k(a) z`` (envelope over
-    ``a``) of width ``~ sqrt(D z)``, with algebraic tails ``-1/u^2`` away
-    from it.  Derivation and where the response approaches it:
+    Each branch gives a front on the envelope of the planes
+    ``r . e_a = -gamma_k(a) z`` of width ``~ sqrt(D z)``, with algebraic
+    tails ``-1/u^2``.  Two branches have slopes within ``0.1`` of each other
+    at every azimuth (``p = 2``) and cross at ``a = pi/2``, so the closed
+    form needs ``z >> D / (Delta c)^2``; the slow form holds uniformly.
+    Derivation and where the response approaches each:
     ``docs/icosa_response.md``.
 
     Parameters
@@ -356,6 +369,7 @@ def icosa_large_depth(fixed_point, load, x, y, z, *, rtol=1e-6,
         As in :func:`icosa_response`.
     z : array_like, 1-D
         Depths ``> 0``.
+    form : {"slow", "closed"}, keyword-only
 
     Returns
     -------
@@ -363,16 +377,25 @@ def icosa_large_depth(fixed_point, load, x, y, z, *, rtol=1e-6,
     """
     fp, x, y, z, rtol = _check(fixed_point, load, x, y, z, rtol, fields,
                                z_low_open=True)
-    W = grid.stress_weights()
-    if fields == "sigma_zz":
-        W = W[:1]
-    elif fields == "all":
-        W = np.concatenate([W, np.eye(20)])
-    _, B0, phi0 = grid.zero_fit(fp, load.top_amplitudes(), load.width)
-    force_z = float(grid.stress_weights()[0] @ B0.sum(axis=1).real)
-    F, err = largez.large_depth(fp, W, phi0, x, y, z, rtol)
-    scale = np.abs(F[0]).reshape(z.size, -1).max(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0), np.inf)
+    if form not in ("slow", "closed"):
+        raise ValueError(f"form must be 'slow' or 'closed'; got {form!r}")
+    a = load.top_amplitudes()
+    if form == "slow":
+        solver = grid.SlowSolver(fp, a, load.width, rtol, fields)
+        F, rel, _, _, _ = solver.evaluate(x, y, z)
+        phi0, force_z = solver.phi0, solver.force[0]
+    else:
+        W = grid.stress_weights()
+        if fields == "sigma_zz":
+            W = W[:1]
+        elif fields == "all":
+            W = np.concatenate([W, np.eye(20)])
+        _, B0, phi0 = grid.zero_fit(fp, a, load.width)
+        force_z = float(grid.stress_weights()[0] @ B0.sum(axis=1).real)
+        F, err = largez.large_depth(fp, W, phi0, load.width, x, y, z, rtol)
+        scale = np.abs(F[0]).reshape(z.size, -1).max(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0),
+                           np.inf)
     return IcosaLargeDepth(x=x, y=y, z=z, **_rows(fields, F),
                            error_estimate=rel, charges=phi0, force_z=force_z)
