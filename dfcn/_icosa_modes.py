@@ -89,11 +89,13 @@ def decaying_modes(fp_ops, qx, qy):
     order = np.argsort(w.real, axis=1)
     w = np.take_along_axis(w, order, axis=1)
     V = np.take_along_axis(V, order[:, None, :], axis=2)
-    scale = np.abs(w).max(axis=1)
-    gap = 1e-12 * scale
-    if np.any(w[:, _M - 1].real >= -gap) or np.any(w[:, _M].real <= gap):
-        bad = np.flatnonzero((w[:, _M - 1].real >= -gap)
-                             | (w[:, _M].real <= gap))[0]
+    # The slow decaying rates are ~ D q^2 (small near q = 0, far above the
+    # rounding eps ||M|| on any grid the node budget allows); the growing
+    # ones stay O(1) away from zero.
+    gap = 1e-12 * np.abs(w).max(axis=1)
+    fail = (w[:, _M - 1].real >= 0) | (w[:, _M].real <= gap)
+    if np.any(fail):
+        bad = np.flatnonzero(fail)[0]
         raise ValueError(
             "the fixed point has no decaying response: at q = "
             f"({qx[bad]:.6g}, {qy[bad]:.6g}) the linearised operator has "

@@ -20,8 +20,8 @@ Examples
 (1, 1, 9)
 >>> bool(res.error_estimate[0] < 1e-4)
 True
->>> round(res.force_z / load.injected_force, 6) > 0
-True
+>>> round(res.force_z / load.injected_force, 4)   # outgoing chains answer
+0.9748
 """
 
 from __future__ import annotations

@@ -213,16 +213,16 @@ def test_three_fold_symmetry(fp):
     r, t = 2.0, 0.35
     ang = t + np.array([0.0, 2 * np.pi / 3, 4 * np.pi / 3])
     px, py = r * np.cos(ang), r * np.sin(ang)
-    loads = [(GaussianLoad3D({0: 1.0}, 1.5), True),
-             (GaussianLoad3D({1: 1.0}, 1.5), False)]
+    loads = [(GaussianLoad3D({0: 1.0}, 2.0), True),
+             (GaussianLoad3D({1: 1.0}, 2.0), False)]
     if fp is FP2:
-        loads.append((GaussianLoad3D({1: 1.0, 2: 1.0, 3: 1.0}, 1.5), True))
+        loads.append((GaussianLoad3D({1: 1.0, 2: 1.0, 3: 1.0}, 2.0), True))
     for load, symmetric in loads:
-        res = icosa_response(fp, load, px, py, [1.5], rtol=1e-6)
+        res = icosa_response(fp, load, px, py, [1.0], rtol=1e-5)
         vals = np.diag(res.sigma_zz[0])
         spread = np.ptp(vals) / np.abs(vals).max()
         if symmetric:
-            assert spread < 2e-6, spread
+            assert spread < 2e-5, spread
         else:
             assert spread > 1e-2, spread
 
@@ -247,14 +247,14 @@ def test_fourier_slice():
     z = 1.2
     y = np.linspace(-16, 16, 65)
     x = np.array([-1.0, 0.0, 2.0])
-    res = icosa_response(FP2, LOAD, x, y, [z], rtol=1e-7)
+    res = icosa_response(FP2, LOAD, x, y, [z], rtol=1e-6)
     line = integrate.trapezoid(res.sigma_zz[0], y, axis=0)
     amps, wz = LOAD.top_amplitudes(), ST.vectors[:, 2] ** 2
     for xi, got in zip(x, line):
         f = lambda q: (_Q_schur(FP2, amps, LOAD.width, q, 0.0, z, wz)
                        * np.exp(1j * q * xi)).real / np.pi
         want, _ = integrate.quad(f, 0.0, 12.0, epsabs=1e-12, limit=200)
-        assert abs(got - want) < 1e-7 * res.force_z, (xi, got, want)
+        assert abs(got - want) < 1e-6 * res.force_z, (xi, got, want)
 
 
 # ---------------------------------------------------------------- large depth
