@@ -1,12 +1,12 @@
 """Speed against error: the 3D icosahedral response (dfcn.icosa_response).
 
 dfcn versus the straightforward method: a dense square wavevector grid
-``q = h (i, j)``, ``|i|, |j| <= n``, one 20 x 20 eigenproblem per wavevector
+``q = h (i, j)``, ``|i|, |j| <= m``, one 20 x 20 eigenproblem per wavevector
 (``numpy.linalg.eig`` in a loop), the ten decaying modes fitted to the load
-and the trapezoid sum taken directly.  The baseline is given the step ``h``
-and the cut-off ``q_max`` that dfcn chose (``n = ceil(q_max / h)``), i.e.
-its best case, so the two are at equal error by construction; both errors
-are measured against the polar high-precision reference of
+and the trapezoid sum taken directly.  The baseline is given dfcn's step
+``h`` and the smallest ``m`` whose error is at most dfcn's (its best case,
+equal error); both errors are measured against the polar high-precision
+reference of
 ``tests/test_icosa_response.py`` (Gauss-Legendre in ``|q|`` x trapezoid in
 the azimuth with Schur-form modes, agreeing with dfcn at 1e-9 to 4e-12).
 
@@ -46,15 +46,15 @@ LOAD = GaussianLoad3D({0: 1.0, 2: 0.5}, 2.0)
 Z = 1.0
 
 
-def baseline(fp, load, x, y, z, h, qmax):
-    """sigma_zz (ny, nx) at depth z: dense square grid, one eig per node."""
+def baseline_coefficients(fp, load, z, h, n):
+    """sigma_zz's Fourier coefficients S(q) on the dense square ``q = h (i, j)``,
+    ``|i|, |j| <= n``: one eig per wavevector, in a loop."""
     st = icosa_star()
     M0 = icosa_boltzmann_jacobian(fp.P) / st.sz[:, None]
     ex, ey = st.vectors[:, 0] / st.sz, st.vectors[:, 1] / st.sz
     wz = st.sz ** 2
     a = load.top_amplitudes()
-    n = int(math.ceil(qmax / h))
-    out = np.zeros((y.size, x.size), complex)
+    S = np.empty((2 * n + 1, 2 * n + 1), complex)
     idx = np.arange(20)
     for i in range(-n, n + 1):
         for j in range(-n, n + 1):
@@ -64,9 +64,9 @@ def baseline(fp, load, x, y, z, h, qmax):
             if i == 0 and j == 0:
                 # q = 0: kernel P w plus the four fast decaying modes.
                 w, v = np.linalg.eig(M0)
-                fast = v[:, w.real < -1e-7 * np.abs(w).max()]
-                V = np.concatenate([fp.P[:, None] * st.charges, fast], axis=1)
-                kappa = np.concatenate([np.zeros(6), w[w.real < -1e-7 * np.abs(w).max()]])
+                fast = w.real < -1e-7 * np.abs(w).max()
+                V = np.concatenate([fp.P[:, None] * st.charges, v[:, fast]], axis=1)
+                kappa = np.concatenate([np.zeros(6), w[fast]])
             else:
                 M = M0.astype(complex)
                 M[idx, idx] -= 1j * (qx * ex + qy * ey)
@@ -74,9 +74,18 @@ def baseline(fp, load, x, y, z, h, qmax):
                 k = np.argsort(w.real)[:10]
                 V, kappa = v[:, k], w[k]
             c = np.linalg.solve(V[:10], g)
-            S = wz @ (V @ (np.exp(kappa * z) * c))
-            out += S * np.exp(1j * qy * y)[:, None] * np.exp(1j * qx * x)[None, :]
-    return (out * (h * h / (4 * np.pi ** 2))).real, (2 * n + 1) ** 2
+            S[i + n, j + n] = wz @ (V @ (np.exp(kappa * z) * c))
+    return S
+
+
+def baseline_sum(S, h, x, y, m=None):
+    """The trapezoid sum (ny, nx) of the central (2m+1)^2 block of S."""
+    n = (S.shape[0] - 1) // 2
+    m = n if m is None else m
+    k = np.arange(-m, m + 1) * h
+    B = S[n - m:n + m + 1, n - m:n + m + 1]
+    Ex, Ey = np.exp(1j * np.outer(k, x)), np.exp(1j * np.outer(k, y))
+    return (Ey.T @ B.T @ Ex).real * (h * h / (4 * np.pi ** 2))
 
 
 def _timed(f):
@@ -89,12 +98,24 @@ def _case(name, x, y, pick, rtol, fp):
     t_d, res = _timed(lambda: icosa_response(fp, LOAD, x, y, [Z], rtol=rtol))
     err_d = float(np.abs(pick(res.sigma_zz[0]) - REF_SZZ).max() / REF_SZZ[0])
     h, qmax = float(res.q_step[0]), float(res.q_max[0])
-    t_b, (sb, nb) = _timed(lambda: baseline(fp, LOAD, x, y, Z, h, qmax))
+    # Equal error: the smallest square (half-width m h) whose error at the
+    # reference points is at most dfcn's, found from one set of
+    # coefficients, then timed from scratch.
+    n = int(math.ceil(qmax / h))
+    S = baseline_coefficients(fp, LOAD, Z, h, n)
+    m = n
+    for mm in range(n, 0, -1):
+        e = np.abs(np.diag(baseline_sum(S, h, REF_X, REF_Y, mm)) - REF_SZZ).max()
+        if e / REF_SZZ[0] > err_d:
+            break
+        m = mm
+    t_b, sb = _timed(lambda: baseline_sum(
+        baseline_coefficients(fp, LOAD, Z, h, m), h, x, y))
     err_b = float(np.abs(pick(sb) - REF_SZZ).max() / REF_SZZ[0])
     return dict(case=name, rtol=rtol, t_dfcn=t_d, err_dfcn=err_d,
                 est_dfcn=float(res.error_estimate[0]), solves_dfcn=res.n_eigen_solves,
-                t_base=t_b, err_base=err_b, solves_base=nb, h=h, q_max=qmax,
-                speedup=t_b / t_d)
+                t_base=t_b, err_base=err_b, solves_base=(2 * m + 1) ** 2, h=h,
+                q_max=qmax, q_base=m * h, speedup=t_b / t_d)
 
 
 def run(quick: bool = False) -> dict:
@@ -133,20 +154,23 @@ def report(res: dict) -> str:
     lines = ["## 3D icosahedral response (p = 2, load {0: 1, 2: 0.5}, w = 2, z = 1)",
              "",
              "dfcn (quarter-disc grid by conjugation and the y-mirror, batched "
-             "eig, nested ladder) vs a dense square grid with one eig per "
-             "wavevector given dfcn's step and cut-off. Errors: max over the "
-             "reference points relative to max sigma_zz, against the polar "
-             "Schur-mode reference.",
+             "eig, nested ladder, cut-off and step chosen by the error "
+             "control) vs a dense square grid with one eig per wavevector, "
+             "at dfcn's step and the smallest square half-width whose error "
+             "is at most dfcn's (found beforehand, then timed from scratch). "
+             "Errors: max over the reference points relative to max "
+             "sigma_zz, against the polar Schur-mode reference.",
              "",
-             "| case | rtol | h | q_max | dfcn eigs | dfcn time (s) | dfcn error "
-             "| estimate | baseline eigs | baseline time (s) | baseline error "
-             "| speed-up |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| case | rtol | h | q_max (disc) | dfcn eigs | dfcn time (s) | dfcn error "
+             "| estimate | square half-width | baseline eigs | baseline time (s) "
+             "| baseline error | speed-up |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
         lines.append(
             f"| {r['case']} | {r['rtol']:.0e} | {r['h']:g} | {r['q_max']:.3g} | "
             f"{r['solves_dfcn']} | {r['t_dfcn']:.2f} | {r['err_dfcn']:.2e} | "
-            f"{r['est_dfcn']:.2e} | {r['solves_base']} | {r['t_base']:.2f} | "
+            f"{r['est_dfcn']:.2e} | {r['q_base']:.3g} | {r['solves_base']} | "
+            f"{r['t_base']:.2f} | "
             f"{r['err_base']:.2e} | {r['speedup']:.1f}x |")
     lines += ["", "Large depth (load {0: 1}, w = 2, sigma_zz on y = 0, "
               "41 points over the cone): relative distance of the full "

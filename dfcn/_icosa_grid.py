@@ -18,7 +18,7 @@ inside the disc ``|q| <= q_max(z)``.
   the distance) and its modulus is the aliasing estimate; if it exceeds the
   tolerance the step is halved.
 * Cut-off: the envelope ``E = max_s sum_m |w_s V_m c_m| exp(Re kappa_m z)``
-  (stress weights ``w_s``) sampled on 12 rays at quarter-octave radii up to
+  (stress weights ``w_s``) sampled on 8 rays at quarter-octave radii (and ``q = 0``) up to
   where the load's transform is ``1e-312`` of its peak; the tail
   ``(1/2 pi) int_Q^inf q max_rays E dq``, doubled, is the truncation bound,
   scaled up by the ratio of the grid's own envelope sum to the ray model
@@ -46,7 +46,7 @@ _EPS = np.finfo(float).eps
 _MAX_HALVINGS = 6
 _MAX_NODES = 400_000        # eigen-solves of one grid (memory / time guard)
 _CHUNK = 6_000_000          # complex entries of one evaluation block
-_N_RAYS = 12
+_N_RAYS = 8
 _STRESS = ((2, 2), (0, 0), (1, 1), (0, 1), (0, 2), (1, 2))   # zz xx yy xy xz yz
 
 
@@ -127,16 +127,24 @@ class GridSolver:
         self.force = (float(sw[0]), float(sw[4]), float(sw[5]))   # z, x, y
         self._setup(fp, kappa0, B0)
         # Rays for the cut-off.
+        # q = 0 (exact data), then quarter octaves from 1/4 of the load's
+        # width scale up to where its transform is 1e-312 of its peak.
         self.q_top = 2 * math.sqrt(720.0) / self.width
-        e = np.arange(-24, math.ceil(4 * math.log2(self.q_top)) + 1)
-        self.ray_q = 2.0 ** (e / 4.0)
+        e0 = math.floor(4 * math.log2(0.25 / self.width))
+        e = np.arange(e0, math.ceil(4 * math.log2(self.q_top)) + 1)
+        rq = 2.0 ** (e / 4.0)
+        self.ray_q = np.concatenate([[0.0], rq])
         ra = np.arange(_N_RAYS) * (np.pi / _N_RAYS)
-        qq, aa = np.meshgrid(self.ray_q, ra, indexing="ij")
+        qq, aa = np.meshgrid(rq, ra, indexing="ij")
         k, C = self._coeffs(*self._modes((qq * np.cos(aa)).ravel(),
                                          (qq * np.sin(aa)).ravel()))
-        self.ray_kappa_re = k.real.reshape(qq.shape + (-1,))
-        self.ray_absC = np.abs(C[:, :self.n_env]).reshape(
-            qq.shape + (self.n_env, -1))
+        kre = np.concatenate([np.broadcast_to(self.kappa0.real, (1, _N_RAYS, self.C0.shape[1])),
+                              k.real.reshape(qq.shape + (-1,))])
+        absC = np.concatenate([np.broadcast_to(np.abs(self.C0[:self.n_env]),
+                                               (1, _N_RAYS) + self.C0[:self.n_env].shape),
+                               np.abs(C[:, :self.n_env]).reshape(
+                                   qq.shape + (self.n_env, -1))])
+        self.ray_kappa_re, self.ray_absC = kre, absC
         self.levels = {}
         self.n_solves = qq.size
 
