@@ -121,7 +121,8 @@ def _case(name, x, y, pick, rtol, fp):
 def run(quick: bool = False) -> dict:
     fp = icosa_fixed_point(2.0)
     rows = []
-    rtols = (1e-3, 1e-6) if quick else (1e-3, 1e-6, 1e-9)
+    # (quick: one tolerance and no large-depth rows, about 10 s)
+    rtols = (1e-3,) if quick else (1e-3, 1e-6, 1e-9)
     for rtol in rtols:
         rows.append(_case("3 points", REF_X, REF_Y, np.diag, rtol, fp))
     # A 21 x 101 map containing the reference points.
@@ -133,7 +134,7 @@ def run(quick: bool = False) -> dict:
     # Large depth: the full response against the two forms on y = 0.
     deep = []
     load = GaussianLoad3D({0: 1.0}, 2.0)
-    for z in ((8.0,) if quick else (8.0, 16.0, 32.0)):
+    for z in (() if quick else (8.0, 16.0, 32.0)):
         x = np.linspace(-1.6 * z - 6, 1.6 * z + 6, 41)
         full = icosa_response(fp, load, x, [0.0], [z], rtol=1e-4)
         slow = icosa_large_depth(fp, load, x, [0.0], [z], rtol=1e-5)
