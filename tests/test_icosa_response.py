@@ -155,6 +155,21 @@ def test_spot_values_and_estimates_against_polar_reference():
     assert err < 1e-10
 
 
+@pytest.mark.parametrize("p", [1.1, 20.0], ids=["near isotropic", "large p"])
+def test_estimate_bounds_error_hard_cases(p):
+    """Near p = 1 (D large, long slow tails) and at large p the coarse
+    estimate still bounds the error (truth: the solver at rtol 1e-8, itself
+    validated against the polar reference above)."""
+    load = GaussianLoad3D({0: 1.0, 5: 0.3}, 2.0)
+    x = np.linspace(-6, 6, 13)
+    coarse = icosa_response(p, load, x, x, [0.5], rtol=1e-3)
+    fine = icosa_response(p, load, x, x, [0.5], rtol=1e-8)
+    assert fine.error_estimate[0] < 1e-8
+    err = np.abs(coarse.sigma_zz - fine.sigma_zz).max() / np.abs(fine.sigma_zz).max()
+    assert err <= coarse.error_estimate[0] <= 1e-3
+    assert np.all(np.isfinite(fine.sigma_zz))
+
+
 def test_decaying_modes_against_schur():
     """The engine's Q(q, z) at single wavevectors against the sorted Schur
     form (another algorithm for the decaying subspace)."""
