@@ -38,8 +38,8 @@ from . import _icosa_largez as largez
 from ._checks import real_array, real_scalar
 from .icosa import IcosaFixedPoint, icosa_fixed_point, icosa_star
 
-__all__ = ["GaussianLoad3D", "IcosaResponse", "icosa_response",
-           "IcosaLargeDepth", "icosa_large_depth"]
+__all__ = ["GaussianLoad3D", "IcosaResponse", "IcosaResponseSolver",
+           "icosa_response", "IcosaLargeDepth", "icosa_large_depth"]
 
 _RTOL_RANGE = (1e-10, 1e-1)
 _FIELDS = ("sigma_zz", "stress", "all")
@@ -280,21 +280,67 @@ def icosa_response(fixed_point, load, x, y, z, *, rtol=1e-6, fields="sigma_zz"):
 
     Notes
     -----
-    Each Fourier mode obeys Eq. linearh, ``dQ/dz = M(q) Q`` with the
+    A thin wrapper over :class:`IcosaResponseSolver` (build one to evaluate
+    many depths without repeating eigen-solves).  Each Fourier mode obeys
+    Eq. linearh, ``dQ/dz = M(q) Q`` with the
     20 x 20 ``M = diag(1/s_z) (J - i diag(n . q))``; the ten decaying modes
     (one per top-entering direction) are fitted to the load's transform
     ``g_n(q) = a_n pi w^2 exp(-|q|^2 w^2 / 4)`` and summed by the trapezoid
     rule on a square grid in ``q`` (Eq. responseform); step, cut-off and
     the error estimate as in ``docs/icosa_response.md``.
     """
-    fp, x, y, z, rtol = _check(fixed_point, load, x, y, z, rtol, fields)
-    solver = grid.GridSolver(fp, load.top_amplitudes(), load.width, rtol, fields)
-    F, rel, _, h, qmax = solver.evaluate(x, y, z)
-    return IcosaResponse(
-        x=x, y=y, z=z, **_rows(fields, F), error_estimate=rel, q_step=h,
-        q_max=qmax, force_z=solver.force[0], force_x=solver.force[1],
-        force_y=solver.force[2], charges=solver.phi0,
-        n_eigen_solves=int(solver.n_solves), fixed_point=fp, load=load)
+    return IcosaResponseSolver(fixed_point, load, rtol=rtol,
+                               fields=fields).evaluate(x, y, z)
+
+
+class IcosaResponseSolver:
+    """Cached solver of :func:`icosa_response` for one fixed point and load.
+
+    The eigen-data on each grid step are kept and extended as needed, so
+    new depths or windows (an app's slider) cost eigen-solves only for
+    wavevectors not solved before.
+
+    Parameters
+    ----------
+    fixed_point, load
+        As in :func:`icosa_response`.
+    rtol : float, keyword-only
+    fields : {"sigma_zz", "stress", "all"}, keyword-only
+
+    Attributes
+    ----------
+    fixed_point : IcosaFixedPoint
+    load : GaussianLoad3D
+    force_z, force_x, force_y : float
+    charges : ndarray, shape (6,)
+    """
+
+    def __init__(self, fixed_point, load, *, rtol=1e-6, fields="sigma_zz"):
+        fp, _, _, _, rtol = _check(fixed_point, load, [0.0], [0.0], [0.0],
+                                   rtol, fields)
+        self.fixed_point, self.load, self.fields = fp, load, fields
+        self._solver = grid.GridSolver(fp, load.top_amplitudes(), load.width,
+                                       rtol, fields)
+        self.force_z, self.force_x, self.force_y = self._solver.force
+        self.charges = self._solver.phi0
+
+    def evaluate(self, x, y, z):
+        """The response on the grid ``y x x`` at depths ``z`` (1-D each).
+
+        Returns
+        -------
+        IcosaResponse
+            ``n_eigen_solves`` counts all solves of this solver so far.
+        """
+        _, x, y, z, _ = _check(self.fixed_point, self.load, x, y, z,
+                               self._solver.rtol, self.fields)
+        F, rel, _, h, qmax = self._solver.evaluate(x, y, z)
+        return IcosaResponse(
+            x=x, y=y, z=z, **_rows(self.fields, F), error_estimate=rel,
+            q_step=h, q_max=qmax, force_z=self.force_z, force_x=self.force_x,
+            force_y=self.force_y, charges=self.charges,
+            n_eigen_solves=int(self._solver.n_solves),
+            fixed_point=self.fixed_point, load=self.load)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from scipy import integrate
 from dfcn import _icosa_modes
 from dfcn._icosa_largez import _kernel
 from dfcn.icosa import icosa_boltzmann_jacobian, icosa_fixed_point, icosa_star
-from dfcn.icosa_response import (GaussianLoad3D, icosa_large_depth,
-                                 icosa_response)
+from dfcn.icosa_response import (GaussianLoad3D, IcosaResponseSolver,
+                                 icosa_large_depth, icosa_response)
 
 ST = icosa_star()
 FP2 = icosa_fixed_point(2.0)
@@ -240,6 +240,18 @@ def test_three_fold_symmetry(fp):
             assert spread < 2e-5, spread
         else:
             assert spread > 1e-2, spread
+
+
+def test_solver_reuses_eigen_data():
+    x = np.linspace(-4, 4, 9)
+    solver = IcosaResponseSolver(FP2, LOAD, rtol=1e-5)
+    first = solver.evaluate(x, x, [1.0])
+    again = solver.evaluate(x, x, [1.0, 1.3])
+    assert again.n_eigen_solves == first.n_eigen_solves
+    np.testing.assert_array_equal(again.sigma_zz[0], first.sigma_zz[0])
+    one = icosa_response(FP2, LOAD, x, x, [1.3], rtol=1e-5)
+    np.testing.assert_allclose(again.sigma_zz[1], one.sigma_zz[0], rtol=0,
+                               atol=1e-5 * np.abs(one.sigma_zz).max())
 
 
 def test_mirror_shortcut_matches_general(monkeypatch):
