@@ -286,6 +286,18 @@ def test_fourier_slice():
 
 # ---------------------------------------------------------------- large depth
 
+def test_slow_operators_match_icosa_low_q():
+    from dfcn._icosa_largez import slow_data
+    from dfcn.icosa import icosa_low_q
+    for fp in (FP2, icosa_fixed_point(log_P=ST.charges @ GENERAL)):
+        for a in (0.3, 1.0, 2.5):
+            gamma, d, _, _ = slow_data(fp, [a])
+            lq = icosa_low_q(fp, azimuth=a)
+            k = np.argsort(gamma[0])
+            np.testing.assert_allclose(1j * gamma[0][k], lq.c, atol=1e-12)
+            np.testing.assert_allclose(d[0][k], lq.d, atol=1e-10)
+
+
 def test_closed_form_kernel():
     for u, beta in [(0.0, 1.0), (1.3, 0.4), (-3.0, 2.0), (10.0, 0.5)]:
         re = integrate.quad(lambda q: q * math.exp(-beta * q * q) * math.cos(q * u),
