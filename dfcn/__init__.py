@@ -16,6 +16,7 @@ phase     the P1-P3 phase portrait of the horizontal slab (Fig. traj)
 response  the response to a localised load (Secs. 4, 5.1)
 nfold     the n-fold linear theory of the appendix
 icosa     the 3D icosahedral star (Sec. 5.3)
+icosa_response  the 3D star's response to a localised load (beyond the paper)
 
 Results with more than one part are frozen dataclasses with named fields
 (those that were tuples or arrays still unpack or act as arrays).  The
@@ -42,6 +43,9 @@ from .icosa import (IcosaFixedPoint, IcosaLowQ, IcosaSpectrum, IcosaStar,
 from .response import (AsymptoticResponse, GaussianLoad, Response,
                        ResponseSolver, SlowBranches, asymptotic_response,
                        flamant, response, slow_branches)
+from .icosa_response import (GaussianLoad3D, IcosaLargeDepth, IcosaResponse,
+                             IcosaResponseSolver, icosa_large_depth,
+                             icosa_response)
 from .slab import SlabProfile, slab
 from .phase import PhasePortrait, phase_portrait
 
@@ -66,6 +70,9 @@ __all__ = [
     "icosa_boltzmann", "icosa_boltzmann_jacobian", "icosa_fixed_point",
     "icosa_low_q", "icosa_poisson_ratios", "icosa_spectrum", "icosa_star",
     "icosa_stress",
+    # icosa_response
+    "GaussianLoad3D", "IcosaLargeDepth", "IcosaResponse", "IcosaResponseSolver",
+    "icosa_large_depth", "icosa_response",
     # response
     "AsymptoticResponse", "GaussianLoad", "Response", "ResponseSolver",
     "SlowBranches", "asymptotic_response", "flamant", "response",
