@@ -1,0 +1,222 @@
+"""The explorer's teaching content (app.teach): complete, drawn from the
+geometry, faithful to the paper's captions, and naming every CSV column."""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dfcn
+from app import teach
+from app.scene import Scene
+from app.state import (CONTROLS, FIGURE_PRESETS, LOAD_PRESETS, VIEWS,
+                       Explorer)
+
+PAPER = Path("/work/shared/paper/000_b6336736ae994aaf.txt")
+NEW_VIEWS = ("strong", "footprint", "nfold")
+SVG = "{http://www.w3.org/2000/svg}"
+
+
+# -- notes ---------------------------------------------------------------------
+
+def test_every_view_has_two_lines_of_notes():
+    assert set(VIEWS) | set(NEW_VIEWS) == set(teach.VIEW_NOTES)
+    for name, lines in teach.VIEW_NOTES.items():
+        assert len(lines) == 2 and all(len(s) > 40 for s in lines), name
+
+
+def test_every_preset_has_notes_and_a_figure():
+    assert set(teach.PRESET_NOTES) == set(FIGURE_PRESETS)
+    assert set(teach.PRESET_FIGURES) == set(FIGURE_PRESETS)
+    for name, note in teach.PRESET_NOTES.items():
+        assert len(note.notice) > 40 and len(note.differs) > 40, name
+    for name, new in teach.NEW_PRESETS.items():
+        assert new.view in NEW_VIEWS and new.controls, name
+        assert len(new.note.notice) > 40 and len(new.note.differs) > 40
+
+
+def test_figure_panels_use_the_apps_controls_and_loads():
+    for name, fig in teach.PRESET_FIGURES.items():
+        assert fig.panels and fig.caption, name
+        for panel in fig.panels:
+            assert panel.view in VIEWS, (name, panel.label)
+            assert set(panel.controls) <= set(CONTROLS), (name, panel.label)
+            assert set(panel.loads) <= set(LOAD_PRESETS), (name, panel.label)
+            assert panel.scale in ("raw", "scaled")
+            fields = {f for f in teach.Panel.__dataclass_fields__}
+            assert set(panel.from_paper) <= fields, (name, panel.label)
+            # A value the paper states is set (not the default).
+            blank = teach.Panel("", "", panel.view)
+            for f in panel.from_paper:
+                assert getattr(panel, f) != getattr(blank, f), (name, f)
+
+
+def test_introduction_is_short_html_with_the_key_ideas():
+    text = re.sub(r"<[^>]+>", " ", teach.INTRODUCTION)
+    assert len(text.split()) <= 255
+    ET.fromstring(f"<div>{teach.INTRODUCTION}</div>")     # well formed
+    for word in ("force chains", "Splitting", "Fusion", "λ = 1",
+                 "fixed point", "isotropic", "anisotropic", "linear theory",
+                 "annihilation"):
+        assert word in text, word
+
+
+# -- the paper's captions --------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def paper():
+    if not PAPER.exists():
+        pytest.skip("the paper's LaTeX is not on this machine")
+    return " ".join(PAPER.read_text().split())
+
+
+def test_contour_levels_are_the_captions(paper):
+    m = re.search(r"contour lines are at the set of values \(([^)]*)\)", paper)
+    levels = tuple(float(v) for v in m.group(1).split(","))
+    assert teach.HVCONTOUR_LEVELS == levels
+    (panel,) = teach.PRESET_FIGURES[
+        "Fig. hvcontour: vertical, P1 = P5 = 2x, map"].panels
+    assert panel.levels == levels and "levels" in panel.from_paper
+
+
+def test_hhresponse_depths_are_the_captions(paper):
+    m = re.search(r"curves correspond to \$z=([0-9.,]+)\$, and \$(\d+)\$",
+                  paper)
+    depths = tuple(float(v) for v in m.group(1).split(",") if v) + (
+        float(m.group(2)),)
+    assert teach.HHRESPONSE_DEPTHS == depths
+    panels = teach.PRESET_FIGURES[
+        "Fig. hhresponse: horizontal, p = 3, scaled"].panels
+    assert panels[1].depths == depths and panels[1].scale == "scaled"
+
+
+def test_hvspectrum_im_scale_and_ps_are_the_captions(paper):
+    assert "multiplied by 15" in paper
+    for key, p in (("Fig. hvspectrum(a): vertical, p = 2", 2.0),
+                   ("Fig. hvspectrum(b): vertical, p = 1.1", 1.1)):
+        (panel,) = teach.PRESET_FIGURES[key].panels
+        assert panel.im_scale == 15.0 and panel.decaying_only
+        assert panel.controls["p"] == p == FIGURE_PRESETS[key]["p"]
+        assert f"The case $P_1={p:g}$" in paper
+
+
+# -- illustrations -----------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", sorted(teach.ILLUSTRATIONS))
+def test_svg_is_self_contained(kind):
+    text = teach.illustration_svg(kind)
+    root = ET.fromstring(text)
+    assert root.tag == SVG + "svg"
+    vb = [float(v) for v in root.get("viewBox").split()]
+    assert len(vb) == 4 and vb[2] > 0 and vb[3] > 0
+    assert root.find(SVG + "title").text
+    for el in root.iter():
+        assert el.tag.split("}")[-1] not in ("script", "foreignObject",
+                                            "image", "use", "a")
+        for attr, value in el.attrib.items():
+            assert "href" not in attr and not attr.startswith("on"), attr
+            assert "url(" not in value and "http" not in value.replace(
+                "http://www.w3.org/2000/svg", "")
+    assert "<script" not in text.lower()
+
+
+def test_svg_unknown_kind_is_refused():
+    with pytest.raises(ValueError, match="kind must be one of"):
+        teach.illustration_svg("rotated")
+
+
+def _chains(root):
+    out = []
+    for g in root.iter(SVG + "g"):
+        if g.get("class") == "chain":
+            ln = g.find(SVG + "line")
+            d = np.array([float(ln.get("x2")) - float(ln.get("x1")),
+                          float(ln.get("y2")) - float(ln.get("y1"))])
+            out.append((int(g.get("data-direction")), d / np.hypot(*d)))
+    return out
+
+
+@pytest.mark.parametrize("kind, orientation", [
+    ("star-horizontal", "horizontal"), ("star-vertical", "vertical"),
+    ("splitting", "vertical"), ("fusion", "horizontal"),
+    ("annihilation", "horizontal")])
+def test_arrows_follow_dfcns_star(kind, orientation):
+    star = dfcn.Star(orientation)
+    chains = _chains(ET.fromstring(teach.illustration_svg(kind)))
+    assert chains
+    if kind.startswith("star"):
+        assert sorted(n for n, _ in chains) == list(range(6))
+    for n, d in chains:
+        # SVG y points down, as z does: (x, y) = (v_x, v_z).
+        np.testing.assert_allclose(d, [star.vx[n], star.vz[n]], atol=2e-3)
+
+
+@pytest.mark.parametrize("kind, orientation, count", [
+    ("splitting", "vertical", 1), ("fusion", "horizontal", 1),
+    ("annihilation", "horizontal", 4)])
+def test_vertices_balance_forces(kind, orientation, count):
+    star = dfcn.Star(orientation)
+    v = np.stack([star.vx, star.vz], axis=1)
+    root = ET.fromstring(teach.illustration_svg(kind))
+    vertices = [g for g in root.iter(SVG + "g") if g.get("class") == "vertex"]
+    assert len(vertices) == count
+    for g in vertices:
+        into = [int(n) for n in g.get("data-in").split()]
+        out = [int(n) for n in g.get("data-out").split()]
+        assert len(into) + len(out) == 3
+        # Every chain at a 120-degree vertex carries the same f*.
+        np.testing.assert_allclose(v[into].sum(0), v[out].sum(0), atol=1e-12)
+        angles = [math.degrees(math.atan2(*(-v[n] if n in into else v[n])))
+                  for n in into + out]
+        # The three segments leaving the vertex are 120 degrees apart.
+        a = sorted(x % 360 for x in angles)
+        gaps = np.diff(a + [a[0] + 360])
+        np.testing.assert_allclose(gaps, 120.0, atol=1e-9)
+
+
+# -- CSV names -------------------------------------------------------------------------
+
+def _tables(csv):
+    tables, name = {}, None
+    for line in csv.splitlines():
+        if line.startswith("# table: "):
+            name = line[len("# table: "):].split(" ")[0]
+            tables[name] = None
+        elif name is not None and tables[name] is None:
+            tables[name] = line.split(",")
+    return tables
+
+
+@pytest.mark.parametrize("view, changes, mode", [
+    ("phase", {}, "raw"), ("spectrum", {}, "raw"),
+    ("spectrum", {"q_scale": "log"}, "log"), ("response", {}, "raw"),
+    ("response", {"response_scale": "scaled", "z": 2.0}, "scaled"),
+    ("map", {"map_depth": 2.0}, "raw"), ("slab", {}, "raw")])
+def test_every_csv_column_has_a_name_and_unit(view, changes, mode):
+    state = Explorer(view=view, **changes)
+    scene = Scene(state)
+    scene.refresh()
+    tables = _tables(scene.csv())
+    assert tables, view
+    for table, cols in tables.items():
+        for col in cols:
+            label = teach.csv_label(table, col, mode)
+            assert label and label != col, (table, col)
+
+
+def test_csv_labels_state_units_and_modes():
+    assert teach.csv_label("slab", "szz") == "σzz (f*/λ)"
+    assert teach.csv_label("response", "szz", "scaled") == "√z · σzz (ε f*/√λ)"
+    assert teach.csv_label("spectrum", "re_dec_0", "log").startswith("|Re κ")
+    assert teach.csv_label("map", "z") == "depth z (λ)"
+    with pytest.raises(ValueError, match="no CSV column"):
+        teach.csv_label("slab", "nope")
+    with pytest.raises(ValueError, match="mode must be"):
+        teach.csv_label("slab", "z", "scaled-ish")
+    assert "λ = 1" in teach.UNITS and "μ = 1" in teach.UNITS
+    assert set(teach.CONTROL_UNITS) == set(CONTROLS)
