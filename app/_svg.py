@@ -126,25 +126,24 @@ def _svg(width, height, title, body):
 
 def star_svg(orientation):
     """The six directions of the horizontal or vertical star (Fig. stars)."""
-    size, c, r0, r1 = 280, 140.0, 14.0, 100.0
-    body = [f'<line x1="{c}" y1="{_f(c - 118)}" x2="{c}" y2="{_f(c + 118)}" '
-            'stroke="currentColor" stroke-opacity="0.35" stroke-width="1.2" '
-            'stroke-dasharray="4 4"/>',
-            _text(8, 18, "x →", anchor="start", size=13),
-            _text(8, 38, "z ↓ (depth)", anchor="start", size=13)]
+    w, h, cx, cy, r0, r1 = 280, 300, 140.0, 158.0, 14.0, 100.0
+    body = [f'<line x1="{cx}" y1="{_f(cy - 118)}" x2="{cx}" '
+            f'y2="{_f(cy + 118)}" stroke="currentColor" stroke-opacity="0.35" '
+            'stroke-width="1.2" stroke-dasharray="4 4"/>',
+            _text(8, 16, "x →  ·  z ↓ (depth)", anchor="start", size=12)]
     for n in range(6):
         vx, vz = direction(orientation, n)
-        body.append(_chain(orientation, n, c + r0 * vx, c + r0 * vz,
+        body.append(_chain(orientation, n, cx + r0 * vx, cy + r0 * vz,
                            r1 - r0, head=1.0))
-        body.append(_text(c + (r1 + 20) * vx, c + (r1 + 20) * vz + 5,
+        body.append(_text(cx + (r1 + 20) * vx, cy + (r1 + 20) * vz + 5,
                           f"P{n}", weight="bold"))
-    body.append(f'<circle cx="{c}" cy="{c}" r="5" fill="{ACCENT}"/>')
+    body.append(f'<circle cx="{cx}" cy="{cy}" r="5" fill="{ACCENT}"/>')
     angle = "(n − ½)·60°" if orientation == "horizontal" else "n·60°"
-    body.append(_text(c, size - 6, f"θn = {angle} from the downward vertical",
+    body.append(_text(cx, h - 5, f"θn = {angle} from the downward vertical",
                       size=12))
     title = (f"The {orientation} 6-fold star: the six chain directions "
              "P0 to P5")
-    return _svg(size, size, title, "".join(body))
+    return _svg(w, h, title, "".join(body))
 
 
 def splitting_svg():

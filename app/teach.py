@@ -217,9 +217,9 @@ PRESET_NOTES = MappingProxyType({
     "Fig. hhspectrum(a): horizontal, p = 3": Note(
         "A decaying complex pair leaves q = 0 as −D q² ± i c q (region A), "
         "bends (B) and flattens to a plateau (C).",
-        "dfcn draws all four branches, growing ones included, as the paper "
-        "does here; the A/B/C boundaries are not given numerically in the "
-        "paper and dfcn does not mark them."),
+        "dfcn draws all four branches, growing ones included, as the paper's "
+        "'lower thick line' implies it does; the paper gives no numbers for "
+        "the A/B/C boundaries and dfcn does not mark them."),
     "Fig. hhspectrum(b): horizontal, p = 1.001, log": Note(
         "On log axes the three regimes are clear: |Re κ| ∝ q² (A), ∝ q (B), "
         "flat (C); near p = 1 the linear regime B is wide.",

@@ -220,3 +220,60 @@ def test_csv_labels_state_units_and_modes():
         teach.csv_label("slab", "z", "scaled-ish")
     assert "λ = 1" in teach.UNITS and "μ = 1" in teach.UNITS
     assert set(teach.CONTROL_UNITS) == set(CONTROLS)
+
+
+def test_doctests():
+    import doctest
+    res = doctest.testmod(teach)
+    assert res.attempted > 0 and res.failed == 0
+
+
+# -- the numbers quoted in the notes are dfcn's -----------------------------------
+
+def _all_text():
+    notes = [s for pair in teach.VIEW_NOTES.values() for s in pair]
+    notes += [n.notice + " " + n.differs for n in teach.PRESET_NOTES.values()]
+    notes += [p.note.notice + " " + p.note.differs
+              for p in teach.NEW_PRESETS.values()]
+    return " ".join(notes)
+
+
+def test_quoted_numbers_match_dfcn():
+    from dfcn.nfold import nfold_critical_depth
+    from dfcn.spectrum import low_q
+    text = _all_text()
+    assert f"c = {low_q('vertical', 2.0).c:.3f}" in text              # 0.522
+    assert f"D = {low_q('vertical', 1.1).D:.2f}" in text              # 3.46
+    assert f"({low_q('vertical', 2.0).D:.3f} at p = 2)" in text
+    for n, quoted in ((6, "1.16"), (5, "0.50"), (7, "1.78")):
+        assert f"{nfold_critical_depth(n):.2f}" == quoted and quoted in text
+    star = dfcn.Star("horizontal")
+    a = dfcn.slab(star, top=3.0, bottom=3.0, depth=10.0)
+    b = dfcn.slab(star, top=0.5, bottom=0.5, depth=100.0)
+    far = dfcn.slab(star, top=2.0, bottom=10.0, depth=30.0)
+    assert (a.kind, f"{a.G:.2f}") == ("I", "3.33") and "G = 3.33" in text
+    assert (b.kind, f"{b.G:.3f}") == ("III", "1.998") and "G = 1.998" in text
+    assert f"P3(0) = {np.asarray(far.P)[3, 0]:.1f}" in text          # 8.1
+
+
+def test_hvcontour_surface_ripples_are_the_q_cutoffs():
+    """Fig. hvcontour's note: exact sigma_zz >= 0 near the surface at p = 2,
+    the paper's fixed grid (q <= 10) rings below zero, 2 pi/10 apart."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from baselines import response_paper_recipe
+    from dfcn.response import GaussianLoad, response
+    star, amps = dfcn.Star("vertical"), {1: 2.0, 5: 2.0}
+    x = np.linspace(-6.0, 6.0, 1201)
+    exact = np.asarray(response(star, 2.0, GaussianLoad(amps, 0.09), x=x,
+                                z=[0.1, 0.3, 0.5], rtol=1e-8).sigma_zz)
+    assert exact.min() > 0
+    recipe = np.asarray(response_paper_recipe(star, 2.0, amps, 0.09, x,
+                                              0.3).sigma_zz).reshape(-1)
+    assert recipe.min() < -0.002
+    # Its small peaks beyond the side peaks are 2 pi / q_max apart.
+    far = x > 1.0
+    peaks = x[far][1:-1][(recipe[far][1:-1] > recipe[far][:-2])
+                         & (recipe[far][1:-1] > recipe[far][2:])]
+    np.testing.assert_allclose(np.median(np.diff(peaks)), 2 * np.pi / 10,
+                               rtol=0.08)
