@@ -149,7 +149,7 @@ VIEW_NOTES = MappingProxyType({
     "slab": (
         "σzz is the same at every depth (force balance), while the "
         "densities sit on fixed-point plateaus; for G > 2 these are joined by "
-        "a transition region about λ wide.",
+        "a transition region whose width is of order λ.",
         "Watch σxx: it peaks in the transition region, where down- and "
         "up-going chains meet and fuse into horizontal ones."),
     "strong": (
@@ -195,8 +195,9 @@ class Note:
 #: One :class:`Note` per key of ``app.state.FIGURE_PRESETS``.
 PRESET_NOTES = MappingProxyType({
     "Fig. soln(a): slab, G > 2 (tanh)": Note(
-        "Two flat fixed-point plateaus (top: P1 = p, P3 = 1/p; bottom: "
-        "mirrored) joined mid-slab by a layer about λ wide where σxx bumps.",
+        "Two flat fixed-point plateaus (top: P1 ≈ 3, P3 ≈ 1/3; bottom: "
+        "mirrored) joined mid-slab by a layer of width of order λ, where σxx "
+        "rises from 3.67 to 4.49.",
         "The paper does not give this figure's data; dfcn uses P1(0) = "
         "P3(d) = 3, d = 10 (type I, G = 3.33) and the exact closed form of "
         "Eq. solns."),
@@ -240,11 +241,13 @@ PRESET_NOTES = MappingProxyType({
         "at the bottom, d = 10); dfcn solves the two-point problem "
         "numerically (convergence and error estimate in the readout)."),
     "Fig. hvspectrum(a): vertical, p = 2": Note(
-        "Six branches; the decaying pair starts as −D q² ± i c q with "
-        "c = 0.522, not 1/√3: the peaks' angle is not a chain direction.",
+        "Six branches; the slow decaying pair starts as −D q² ± i c q with "
+        "c = 0.522: the deep peaks travel 27.6° from the vertical, not along "
+        "a chain direction (0°, ±60°).",
         "The paper shows only the decaying branches and multiplies Im κ by "
-        "15; dfcn draws all branches unscaled, so the broad peak of the top "
-        "branch near q = 2.5 is squeezed by the growing modes (up to ±17)."),
+        "15; dfcn draws all six unscaled, so |Im κ| up to 17.5 squeezes the "
+        "broad peak of the top decaying branch near q = 2.5 (Re κ from −0.94 "
+        "at q = 2 up to −0.81) into a small bump: zoom in."),
     "Fig. hvspectrum(b): vertical, p = 1.1": Note(
         "Closer to p = 1 the quadratic region near q = 0 is narrower and "
         "D = 3.46 (0.333 at p = 2) is larger: the peaks spread faster.",

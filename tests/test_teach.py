@@ -277,3 +277,24 @@ def test_hvcontour_surface_ripples_are_the_q_cutoffs():
                          & (recipe[far][1:-1] > recipe[far][2:])]
     np.testing.assert_allclose(np.median(np.diff(peaks)), 2 * np.pi / 10,
                                rtol=0.08)
+
+
+def test_spectrum_and_slab_claims():
+    from dfcn.spectrum import spectrum
+    text = _all_text()
+    q = np.linspace(0.0, 10.0, 2001)
+    kappa = np.asarray(spectrum("vertical", 2.0, q))
+    assert f"up to {np.abs(kappa.imag).max():.1f}" in text              # 17.5
+    top = np.max(np.where(kappa.real <= 0, kappa.real, -np.inf), axis=1)
+    at = {v: top[np.argmin(abs(q - v))] for v in (2.0, 2.5)}
+    assert f"−{-at[2.0]:.2f} at q = 2 up to −{-at[2.5]:.2f}" in text
+    # The broad peak of the top decaying branch lies near q = 2.5.
+    inner = (q > 2.0) & (q < 4.0)
+    assert 2.2 < q[inner][np.argmax(top[inner])] < 2.8
+    angle = np.degrees(np.arctan(dfcn.low_q("vertical", 2.0).c))
+    assert f"{angle:.1f}° from the vertical" in text
+    prof = dfcn.slab(dfcn.Star("horizontal"), top=3.0, bottom=3.0,
+                     depth=10.0)
+    sxx = np.asarray(prof.sigma_xx)
+    assert f"rises from {sxx[0]:.2f} to {sxx.max():.2f}" in text
+    assert np.asarray(prof.z)[np.argmax(sxx)] == pytest.approx(5.0)
