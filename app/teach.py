@@ -134,9 +134,9 @@ VIEW_NOTES = MappingProxyType({
         "Move p towards 1: D grows without bound and the quadratic region "
         "near q = 0 shrinks; at large q Re κ levels off on a plateau."),
     "response": (
-        "At depths up to a few λ the response is one central peak, much like "
-        "the elastic Flamant curve (dashed); deep (z ≫ λ) two Gaussian peaks "
-        "emerge at x = ±c z (dotted).",
+        "Down to depths of order λ (deeper near p = 1) the response is one "
+        "central peak, much like the elastic Flamant curve (dashed); deeper, "
+        "two Gaussian peaks emerge and move to x = ±c z (dotted).",
         "Drag z up: the area under σzz (the total force) never changes; in "
         "scaled mode the deep peaks keep their height and place and only "
         "sharpen."),
@@ -232,8 +232,10 @@ PRESET_NOTES = MappingProxyType({
         "place and sharpen around x/z = ±1/√3: two diffusive peaks along "
         "the chain directions.",
         "The paper says only 'scaled'; dfcn plots √z σzz against x/z, which "
-        "fits its remark on the large-z peaks. Its fixed grid q = (n − ½)·0.01 "
-        "aliases beyond z ≈ 540; dfcn keeps 1e-6 accuracy to z = 1e4."),
+        "fits its remark on the deep peaks but not its 'top to bottom' order "
+        "at x = 0 (0.57, 0.80, 0.83 for z = 0.2, 0.5, 1): the paper may have "
+        "offset the curves. Its grid q = (n − ½)·0.01 aliases beyond "
+        "z ≈ 540; dfcn keeps 1e-6 to z = 1e4."),
     "Fig. solnv: vertical slab, d = 10": Note(
         "Plateaus, a mid-slab transition with a σxx bump, and boundary "
         "layers at both faces that the horizontal star does not have.",
@@ -443,8 +445,9 @@ PRESET_FIGURES = MappingProxyType({
                "others response; P4(x) = P3(−x), P5(x) = P2(−x)", "response",
                controls={"z": 0.0}, curves=("P_n",), depths=(0.0,),
                from_paper=("depths",)),
-         Panel("(b)", "scaled σzz at six depths, top to bottom z = 0.2, 0.5, "
-               "1, 2, 5, 10 (z = 10 thick)", "response", curves=("szz",),
+         Panel("(b)", "scaled σzz at six depths, listed top to bottom as "
+               "z = 0.2, 0.5, 1, 2, 5, 10 (z = 10 thick); the scaling and any "
+               "offsets are not stated", "response", curves=("szz",),
                depths=HHRESPONSE_DEPTHS, scale="scaled",
                from_paper=("depths",)),
          Panel("(c)", "σzz, σxx, σxz at z = 10 for x > 0 only (σxz is odd in "

@@ -298,3 +298,14 @@ def test_spectrum_and_slab_claims():
     sxx = np.asarray(prof.sigma_xx)
     assert f"rises from {sxx[0]:.2f} to {sxx.max():.2f}" in text
     assert np.asarray(prof.z)[np.argmax(sxx)] == pytest.approx(5.0)
+
+
+def test_hhresponse_scaled_order_claim():
+    from dfcn.response import GaussianLoad, response
+    z = np.array([0.2, 0.5, 1.0])
+    r = response(dfcn.Star("horizontal"), 3.0, GaussianLoad.hhresponse(),
+                 x=[0.0], z=z, rtol=1e-8)
+    scaled = np.sqrt(z) * np.asarray(r.sigma_zz).reshape(-1)
+    quoted = "(" + ", ".join(f"{v:.2f}" for v in scaled) + " for z = 0.2"
+    assert quoted in _all_text()
+    assert not np.all(np.diff(scaled) < 0)     # not top-to-bottom in z
