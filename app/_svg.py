@@ -8,10 +8,11 @@ points down, as the depth ``z`` does, so ``(x, y) = (v_x, v_z)``.
 
 Each directed chain is a ``<g class="chain" data-direction="n">`` holding a
 ``<line>`` from its start to its end and a ``<polygon>`` arrowhead; each
-splitting or fusion vertex is a ``<g class="vertex" data-in=".." data-out="..">``
-naming the directions that meet there (the tests check force balance with
-them).  Colours are ``currentColor`` (the page's text colour, so the drawing
-follows a light or dark theme) and one accent that reads on both.
+splitting or fusion vertex is a ``<g class="vertex">`` whose ``data-in`` and
+``data-out`` name the directions that meet there (the tests check force
+balance with them).  Colours are ``currentColor`` (the page's text colour,
+so the drawing follows a light or dark theme) and one accent that reads on
+both.
 """
 
 from __future__ import annotations
@@ -103,9 +104,10 @@ def _grains(orientation, x0, y0, x1, y1, a=24.0, origin=(0.0, 0.0)):
             else:                              # columns vertical
                 x, y = ox + j * h, oy + (i + 0.5 * (j % 2)) * a
             if x0 + 6 <= x <= x1 - 6 and y0 + 6 <= y <= y1 - 6:
-                out.append(f'<circle cx="{_f(x)}" cy="{_f(y)}" r="{_f(0.46 * a)}"'
-                           ' fill="none" stroke="currentColor" '
-                           'stroke-opacity="0.28" stroke-width="1.2"/>')
+                out.append(f'<circle cx="{_f(x)}" cy="{_f(y)}" '
+                           f'r="{_f(0.46 * a)}" fill="none" '
+                           'stroke="currentColor" stroke-opacity="0.28" '
+                           'stroke-width="1.2"/>')
     return "".join(out)
 
 
@@ -162,8 +164,8 @@ def splitting_svg():
     body.append(_vertex(cx, cy, (0,), (1, 5), label="defect: ⅄ splitting"))
     body.append(_text(w / 2, 16, "a chain injected at the top surface",
                       size=12))
-    body.append(_text(w / 2, h - 4, "P0 → P1 + P5: each keeps the intensity f*",
-                      size=12))
+    body.append(_text(w / 2, h - 4,
+                      "P0 → P1 + P5: each keeps the intensity f*", size=12))
     return _svg(w, h, "Splitting: a chain injected at the top splits into two "
                 "at a defect, at 120 degrees", "".join(body))
 

@@ -173,7 +173,7 @@ VIEW_NOTES = MappingProxyType({
 })
 
 
-# -- figure presets ------------------------------------------------------------
+# -- figure presets -----------------------------------------------------------
 
 @dataclass(frozen=True)
 class Note:
@@ -268,8 +268,9 @@ PRESET_NOTES = MappingProxyType({
         "surface the injected P1 and P5 chains show as side peaks near "
         "x = ±z tan 60°.",
         "dfcn scales the caption's contour values to the map's colour range "
-        "(read as absolute values at ε = 1 they fit the field). At p = 2 (p is "
-        "not stated) the exact σzz is ≥ 0 below z = 0.1; the paper's q ≤ 10 "
+        "(read at ε = 1 they span the field: its peak is 0.105 at z = 1, "
+        "0.026 at z = 4). At p = 2 (p is not stated) the exact σzz is > 0 "
+        "for z ≥ 0.1; the paper's q ≤ 10 "
         "grid gives ripples 2π/10 apart and σzz down to −0.002 at z = 0.3, so "
         "its −0.001 contour and small surface peaks are likely artefacts."),
 })
@@ -325,7 +326,7 @@ NEW_PRESETS = MappingProxyType({
 })
 
 
-# -- what each figure shows in full ---------------------------------------------
+# -- what each figure shows in full -------------------------------------------
 
 #: Fig. hvcontour's contour values, in the order of its caption.
 HVCONTOUR_LEVELS = (-0.001, 0.0, 0.001, 0.005, 0.007, 0.01, 0.014, 0.02,
@@ -500,7 +501,7 @@ PRESET_FIGURES = MappingProxyType({
 })
 
 
-# -- units and CSV column names ---------------------------------------------------
+# -- units and CSV column names -----------------------------------------------
 
 #: How dfcn's numbers are normalised (for the CSV header and the page).
 UNITS = (

@@ -22,7 +22,7 @@ NEW_VIEWS = ("strong", "footprint", "nfold")
 SVG = "{http://www.w3.org/2000/svg}"
 
 
-# -- notes ---------------------------------------------------------------------
+# -- notes --------------------------------------------------------------------
 
 def test_every_view_has_two_lines_of_notes():
     assert set(VIEWS) | set(NEW_VIEWS) == set(teach.VIEW_NOTES)
@@ -66,7 +66,7 @@ def test_introduction_is_short_html_with_the_key_ideas():
         assert word in text, word
 
 
-# -- the paper's captions --------------------------------------------------------
+# -- the paper's captions -----------------------------------------------------
 
 @pytest.fixture(scope="module")
 def paper():
@@ -105,7 +105,7 @@ def test_hvspectrum_im_scale_and_ps_are_the_captions(paper):
         assert f"The case $P_1={p:g}$" in paper
 
 
-# -- illustrations -----------------------------------------------------------------
+# -- illustrations ------------------------------------------------------------
 
 @pytest.mark.parametrize("kind", sorted(teach.ILLUSTRATIONS))
 def test_svg_is_self_contained(kind):
@@ -179,7 +179,7 @@ def test_vertices_balance_forces(kind, orientation, count):
         np.testing.assert_allclose(gaps, 120.0, atol=1e-9)
 
 
-# -- CSV names -------------------------------------------------------------------------
+# -- CSV names ----------------------------------------------------------------
 
 def _tables(csv):
     tables, name = {}, None
@@ -228,7 +228,7 @@ def test_doctests():
     assert res.attempted > 0 and res.failed == 0
 
 
-# -- the numbers quoted in the notes are dfcn's -----------------------------------
+# -- the numbers quoted in the notes are dfcn's -------------------------------
 
 def _all_text():
     notes = [s for pair in teach.VIEW_NOTES.values() for s in pair]
@@ -309,3 +309,16 @@ def test_hhresponse_scaled_order_claim():
     quoted = "(" + ", ".join(f"{v:.2f}" for v in scaled) + " for z = 0.2"
     assert quoted in _all_text()
     assert not np.all(np.diff(scaled) < 0)     # not top-to-bottom in z
+
+
+def test_hvcontour_levels_span_the_field_at_unit_epsilon():
+    from dfcn.response import GaussianLoad, response
+    x = np.linspace(-8.0, 8.0, 801)
+    r = response(dfcn.Star("vertical"), 2.0,
+                 GaussianLoad({1: 2.0, 5: 2.0}, 0.09), x=x, z=[1.0, 4.0],
+                 rtol=1e-8)
+    peaks = np.asarray(r.sigma_zz).max(axis=1)
+    assert (f"its peak is {peaks[0]:.3f} at z = 1, {peaks[1]:.3f} at z = 4"
+            in _all_text())
+    levels = np.array(teach.HVCONTOUR_LEVELS)
+    assert levels[1] < peaks[1] < peaks[0] and levels[-2] < peaks[0]
