@@ -322,3 +322,17 @@ def test_hvcontour_levels_span_the_field_at_unit_epsilon():
             in _all_text())
     levels = np.array(teach.HVCONTOUR_LEVELS)
     assert levels[1] < peaks[1] < peaks[0] and levels[-2] < peaks[0]
+
+
+def test_accent_reads_on_light_and_dark_backgrounds():
+    from app._svg import ACCENT
+
+    def luminance(hex_colour):
+        rgb = [int(hex_colour[i:i + 2], 16) / 255 for i in (1, 3, 5)]
+        lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+               for c in rgb]
+        return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
+    for bg in ("#ffffff", "#181818"):
+        hi, lo = sorted((luminance(ACCENT), luminance(bg)), reverse=True)
+        assert (hi + 0.05) / (lo + 0.05) >= 3.0, bg     # WCAG, graphics
