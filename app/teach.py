@@ -125,8 +125,8 @@ VIEW_NOTES = MappingProxyType({
         "Every trajectory is a straight line of slope −1 (P1 + P3 = G is "
         "conserved) and none crosses the curve P1 P3 = 1, where every point "
         "is a fixed point.",
-        "Make the slab deeper: its path (red) hugs the fixed line longer and "
-        "its start is pushed into the shaded regions of Fig. traj(b)."),
+        "Make the slab deeper: its path (red) starts closer to the fixed line "
+        "(or just below P1 + P3 = 2) and stays near a fixed point longer."),
     "spectrum": (
         "Only the branches with Re κ < 0 decay with depth and build the "
         "response; near q = 0 they follow κ ≈ −D q² ± i c q: two peaks moving "
@@ -150,8 +150,9 @@ VIEW_NOTES = MappingProxyType({
         "σzz is the same at every depth (force balance), while the "
         "densities sit on fixed-point plateaus; for G > 2 these are joined by "
         "a transition region whose width is of order λ.",
-        "Watch σxx: it peaks in the transition region, where down- and "
-        "up-going chains meet and fuse into horizontal ones."),
+        "Watch σxx: it peaks in the transition region; for the horizontal "
+        "star, down- and up-going chains meet there and fuse into horizontal "
+        "ones."),
     "strong": (
         "For a weak load σ − σ* is the linear response times the amplitude a; "
         "the relative departure from it grows in proportion to a (second "
@@ -165,8 +166,8 @@ VIEW_NOTES = MappingProxyType({
         "Its total vertical force, the integral of σzz over the plane, is "
         "the same at every depth."),
     "nfold": (
-        "Without fusion the force density grows with depth: past the critical "
-        "depth d_c the outgoing densities turn negative, which no real "
+        "Without fusion, splitting multiplies the chains: past the critical "
+        "depth d_c the outgoing force densities turn negative, which no real "
         "network can do.",
         "d_c is of order λ (n = 6: d_c ≈ 1.16; n = 5: 0.50; n = 7: 1.78): the "
         "linear theory fails as soon as chains can turn round."),
@@ -366,6 +367,8 @@ class Panel:
         Draw only the branches with Re kappa < 0.
     levels : tuple of float
         Absolute contour levels (units of :data:`UNITS`).
+    marks : dict
+        Labelled points ``{label: (x, y)}`` in the panel's coordinates.
     from_paper : tuple of str
         The fields whose values the paper states; the others are dfcn's
         choices where the paper is silent.
@@ -384,6 +387,7 @@ class Panel:
     im_scale: float = 1.0
     decaying_only: bool = False
     levels: tuple = ()
+    marks: dict = field(default_factory=dict)
     from_paper: tuple = ()
 
 
@@ -416,10 +420,13 @@ PRESET_FIGURES = MappingProxyType({
         "dotted), arrows with increasing z, points A and B; (b) shaded "
         "regions where deep slabs must start.",
         (Panel("(a)", "trajectories of slope −1, the fixed line, flow "
-               "arrows; A: start of a type I slab near the fixed line, B: "
-               "start of a type III slab just below P1 + P3 = 2", "phase",
-               curves=("fixed_line", "flow", "arrows", "A", "B"),
-               x_range=(0.0, 4.0), y_range=(0.0, 4.0)),
+               "arrows; A and B as dfcn reads them (the paper gives no "
+               "coordinates): A the start of the type I slab of Fig. soln(a), "
+               "near the fixed line; B that of the type III slab of Fig. "
+               "soln(b), just below P1 + P3 = 2", "phase",
+               curves=("fixed_line", "flow", "arrows"),
+               x_range=(0.0, 4.0), y_range=(0.0, 4.0),
+               marks={"A": (3.0, 0.33335), "B": (0.5, 1.49849)}),
          Panel("(b)", "the regions where U = (P1(0), P3(0)) must lie for "
                "deep slabs, and the tangent line P1 + P3 = 2", "phase",
                curves=("regions", "tangent"), x_range=(0.0, 4.0),

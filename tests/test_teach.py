@@ -14,8 +14,11 @@ import pytest
 import dfcn
 from app import teach
 from app.scene import Scene
-from app.state import (CONTROLS, FIGURE_PRESETS, LOAD_PRESETS, VIEWS,
-                       Explorer)
+from app import state
+from app.state import CONTROLS, FIGURE_PRESETS, LOAD_PRESETS, Explorer
+
+#: The views of today's page (``VIEW_NAMES`` once the views' registry lands).
+VIEWS = tuple(getattr(state, "VIEW_NAMES", None) or state.VIEWS)
 
 PAPER = Path("/work/shared/paper/000_b6336736ae994aaf.txt")
 NEW_VIEWS = ("strong", "footprint", "nfold")
@@ -336,3 +339,21 @@ def test_accent_reads_on_light_and_dark_backgrounds():
     for bg in ("#ffffff", "#181818"):
         hi, lo = sorted((luminance(ACCENT), luminance(bg)), reverse=True)
         assert (hi + 0.05) / (lo + 0.05) >= 3.0, bg     # WCAG, graphics
+
+
+def test_traj_marks_are_the_starts_of_the_slab_presets():
+    (a, _) = teach.PRESET_FIGURES["Fig. traj: P1-P3 phase portrait"].panels
+    star = dfcn.Star("horizontal")
+    for mark, key, kind in (("A", "Fig. soln(a): slab, G > 2 (tanh)", "I"),
+                            ("B", "Fig. soln(b): slab, G < 2 (tan)", "III")):
+        pre = FIGURE_PRESETS[key]
+        prof = dfcn.slab(star, top=pre["bc1"], bottom=pre["bc3"],
+                         depth=pre["slab_depth"])
+        P = np.asarray(prof.P)
+        assert prof.kind == kind
+        np.testing.assert_allclose(a.marks[mark], (P[1, 0], P[3, 0]),
+                                   atol=1e-5)
+    p1, p3 = a.marks["A"]
+    assert abs(p1 * p3 - 1) < 1e-4           # A: near the fixed line
+    p1, p3 = a.marks["B"]
+    assert -0.01 < p1 + p3 - 2 < 0           # B: just below P1 + P3 = 2
