@@ -31,7 +31,7 @@ from . import _svg
 
 __all__ = ["INTRODUCTION", "ILLUSTRATIONS", "illustration_svg", "VIEW_NOTES",
            "Note", "PRESET_NOTES", "NewPreset", "NEW_PRESETS", "Panel",
-           "Figure", "PRESET_FIGURES", "HVCONTOUR_LEVELS",
+           "Figure", "PRESET_FIGURES", "panel_controls", "HVCONTOUR_LEVELS",
            "HHRESPONSE_DEPTHS", "UNITS", "Column", "CSV_COLUMNS",
            "csv_label", "CONTROL_UNITS"]
 
@@ -48,20 +48,19 @@ runs until it ends.</p>
 <p>Two events change the network, at 120° vertices so that forces balance.
 <b>Splitting</b> (⅄): one chain meets a defect and becomes two.
 <b>Fusion</b> (Y): two chains 120° apart meet and become one. Direction
-matters: two chains started at the top cross, but if one was started at the
-bottom they may fuse. Chains meeting head-on (annihilation) are
-neglected.</p>
+matters: in the drawing two chains started at the top cross, but if one is
+started at the bottom instead they may fuse. Head-on meetings
+(annihilation) are neglected.</p>
 <p>Lengths are in units of the splitting length λ = 1, the distance a lone
 chain runs on average before it splits. P<sub>n</sub> is the density of
 chains in direction n.</p>
 <p>Deep in a loaded slab the densities settle on a <b>fixed point</b>, where
-splitting and fusion balance. Its parameter p is the density P1 of chains
-pointing down: p = 1 is isotropic; large p is
-strongly anisotropic, downward chains far outnumbering upward ones. The
-anisotropy comes from the loading, not the material. Without fusion (the
-linear theory) splitting multiplies the chains without bound: in a slab
-deeper than about λ the densities come out negative, so fusion cannot be
-left out.</p>
+splitting and fusion balance. Its parameter p is the density P1 there:
+p = 1 is isotropic; large p is strongly anisotropic, downward chains far
+outnumbering upward ones. The anisotropy comes from the loading, not the
+material. Without fusion (the linear theory) splitting multiplies the
+chains without bound: in a slab deeper than about λ the densities come out
+negative, so fusion cannot be left out.</p>
 """
 
 # -- illustrations -----------------------------------------------------------
@@ -506,6 +505,29 @@ PRESET_FIGURES = MappingProxyType({
                x_range=(-6.0, 6.0), y_range=(0.0, 6.0),
                from_paper=("levels",)),)),
 })
+
+
+def panel_controls(preset, panel):
+    """Every control of one panel's scene: the preset's, then the panel's.
+
+    Parameters
+    ----------
+    preset : str
+        A key of :data:`PRESET_FIGURES` (and of ``app.state.FIGURE_PRESETS``).
+    panel : Panel
+        One of its panels.
+
+    Returns
+    -------
+    dict
+        ``{control: value}`` for every control of ``app.state.CONTROLS``;
+        depths and loads to overlay are in ``panel.depths``, ``panel.loads``.
+    """
+    from .state import FIGURE_PRESETS    # the presets' controls
+    if preset not in FIGURE_PRESETS:
+        raise ValueError(f"preset must be one of {list(FIGURE_PRESETS)}; "
+                         f"got {preset!r}")
+    return {**FIGURE_PRESETS[preset], "view": panel.view, **panel.controls}
 
 
 # -- units and CSV column names -----------------------------------------------

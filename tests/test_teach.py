@@ -357,3 +357,17 @@ def test_traj_marks_are_the_starts_of_the_slab_presets():
     assert abs(p1 * p3 - 1) < 1e-4           # A: near the fixed line
     p1, p3 = a.marks["B"]
     assert -0.01 < p1 + p3 - 2 < 0           # B: just below P1 + P3 = 2
+
+
+def test_every_panel_is_a_valid_scene():
+    for name, fig in teach.PRESET_FIGURES.items():
+        for panel in fig.panels:
+            controls = teach.panel_controls(name, panel)
+            assert set(controls) == set(CONTROLS)
+            s = Explorer(**controls)
+            assert s.view == panel.view
+            for z in panel.depths:
+                Explorer(**{**controls, "z": z})
+    with pytest.raises(ValueError, match="preset must be one of"):
+        teach.panel_controls("Fig. 99", teach.PRESET_FIGURES[
+            "Fig. solnv: vertical slab, d = 10"].panels[0])
