@@ -371,3 +371,9 @@ def test_every_panel_is_a_valid_scene():
     with pytest.raises(ValueError, match="preset must be one of"):
         teach.panel_controls("Fig. 99", teach.PRESET_FIGURES[
             "Fig. solnv: vertical slab, d = 10"].panels[0])
+
+
+def test_footprint_note_nu1_at_the_isotropic_point():
+    from dfcn.icosa import icosa_poisson_ratios
+    assert icosa_poisson_ratios(1.0 + 1e-9).nu1 == pytest.approx(1.0)
+    assert "(2/3 at p = 1)" in _all_text() and "dfcn finds 1" in _all_text()
