@@ -202,7 +202,7 @@ PRESET_NOTES = MappingProxyType({
         "P3(d) = 3, d = 10 (type I, G = 3.33) and the exact closed form of "
         "Eq. solns."),
     "Fig. soln(b): slab, G < 2 (tan)": Note(
-        "A plateau at the isotropic point P1 = P3 = 1 in the middle and "
+        "A plateau near the isotropic point P1 = P3 = 1 in the middle and "
         "boundary layers that approach it slowly, like 1/z.",
         "The paper gives only G = 2 − ε; dfcn uses P1(0) = P3(d) = 0.5, "
         "d = 100 (type III, G = 1.998). Mind the different z scale from (a), "
@@ -264,15 +264,17 @@ PRESET_NOTES = MappingProxyType({
         "for the injected chains only: the total σzz(x, 0) differs by 2 % "
         "(outgoing chains)."),
     "Fig. hvcontour: vertical, P1 = P5 = 2x, map": Note(
-        "One peak under the load becomes two between z ≈ 0.5 and 4; near the "
+        "One peak under the load becomes two (at p = 2 the centre of σzz "
+        "turns into a dip at z = 5.9: set the map depth to 10); near the "
         "surface the injected P1 and P5 chains show as side peaks near "
         "x = ±z tan 60°.",
         "dfcn scales the caption's contour values to the map's colour range "
         "(read at ε = 1 they span the field: its peak is 0.105 at z = 1, "
         "0.026 at z = 4). At p = 2 (p is not stated) the exact σzz is > 0 "
-        "for z ≥ 0.1; the paper's q ≤ 10 "
-        "grid gives ripples 2π/10 apart and σzz down to −0.002 at z = 0.3, so "
-        "its −0.001 contour and small surface peaks are likely artefacts."),
+        "for z ≥ 0.1 and the two peaks separate deeper than the caption's "
+        "'between z = 0.5 and 4.0'; the paper's q ≤ 10 grid gives ripples "
+        "2π/10 apart and σzz down to −0.002 at z = 0.3, so its −0.001 contour "
+        "and small surface peaks are likely artefacts."),
 })
 
 
@@ -500,10 +502,11 @@ PRESET_FIGURES = MappingProxyType({
         "Contours of σzz for the load (p0, p1, p5) = (0, 2ε, 2ε) "
         "exp(−(x/0.09)²); two peaks emerge from one between z = 0.5 and 4.",
         (Panel("", "σzz(x, z) with contours at the caption's absolute "
-               "values (ε = 1)", "map", controls={"map_depth": 6.0},
-               curves=("sigma_zz",), levels=HVCONTOUR_LEVELS,
-               x_range=(-6.0, 6.0), y_range=(0.0, 6.0),
-               from_paper=("levels",)),)),
+               "values (ε = 1); the window is dfcn's (the paper gives none), "
+               "deep enough for the split at z = 5.9 (p = 2)", "map",
+               controls={"map_depth": 10.0}, curves=("sigma_zz",),
+               levels=HVCONTOUR_LEVELS, x_range=(-8.0, 8.0),
+               y_range=(0.0, 10.0), from_paper=("levels",)),)),
 })
 
 

@@ -377,3 +377,23 @@ def test_footprint_note_nu1_at_the_isotropic_point():
     from dfcn.icosa import icosa_poisson_ratios
     assert icosa_poisson_ratios(1.0 + 1e-9).nu1 == pytest.approx(1.0)
     assert "(2/3 at p = 1)" in _all_text() and "dfcn finds 1" in _all_text()
+
+
+def test_hvcontour_split_depth():
+    """The note: at p = 2 the centre of sigma_zz becomes a dip at z = 5.9."""
+    from scipy.optimize import brentq
+
+    from dfcn.response import GaussianLoad, response
+    star, load = dfcn.Star("vertical"), GaussianLoad({1: 2.0, 5: 2.0}, 0.09)
+
+    def curvature(z, h=1e-2):
+        s = np.asarray(response(star, 2.0, load, x=[-h, 0.0, h], z=[z],
+                                rtol=1e-10).sigma_zz).reshape(-1)
+        return (s[0] - 2 * s[1] + s[2]) / h ** 2
+
+    z_split = brentq(curvature, 4.0, 8.0, xtol=1e-3)
+    assert f"a dip at z = {z_split:.1f}" in _all_text()
+    assert z_split > 4.0                    # deeper than the caption's range
+    (panel,) = teach.PRESET_FIGURES[
+        "Fig. hvcontour: vertical, P1 = P5 = 2x, map"].panels
+    assert panel.controls["map_depth"] > z_split
