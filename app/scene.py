@@ -1,54 +1,57 @@
-"""What each view shows, and the controller that recomputes only what is seen.
+"""What each view shows, the registry of views, and the controller.
 
 The page is cut into *parts*: the fixed-point readout (always visible) and
 the data of each view (tab); the response map has a second, cheap part, the
-marker of the current depth.  Each part has
+marker of the current depth.  Each :class:`Part` has
 
 * a *key*: the tuple of the inputs it really depends on, derived from the
   :class:`~app.state.Explorer` (e.g. the rotation angle counts only for a
   rotated star, the load only through the directions entering at the top);
-* a *compute* method returning :class:`PartData` (columns for the named
-  Bokeh ``ColumnDataSource`` s, readout strings, a message), calling the
-  public dfcn API only: there is no physics in the app.
+* a *compute* function ``compute(scene) -> PartData`` (columns for its
+  named Bokeh ``ColumnDataSource`` s, readout strings, a message), calling
+  the public dfcn API only;
+* optionally a *slow* rule: ``slow(scene)`` says why computing it now may
+  take long ("" if it will not); such a part runs in a killable child
+  process (:mod:`app.work`) while the page keeps answering.
+
+:data:`VIEWS` holds one :class:`View` record per tab (title, parts, the
+controls it depends on, explanation, figures, preset): the page and the
+controller loop over it, and a new view is one entry.
 
 :class:`Scene` watches the state; on every change it recomputes the parts
-of the visible view whose key changed, and nothing else.  A hidden view is
-computed when it is shown (its key differs from the one last drawn).
-Expensive solver objects are cached per session in small LRU caches keyed by
-what they depend on: moving the depth re-evaluates the response from cached
-spectral data, and moving the map's depth marker computes nothing at all.
-
-A ``ValueError`` from dfcn (input outside the model, e.g. ``p < 1`` for the
-response) becomes the part's message; the plot is cleared and the session
-goes on.  A solver that has not landed yet gives a "not available yet"
-message.  Other exceptions are reported on the page too and logged on one
-line (no traceback: user input must never crash the server).
+of the visible view whose key changed, and nothing else.  A ``ValueError``
+from dfcn (input outside the model) becomes the part's message; the plot is
+cleared and the session goes on.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib
 import io
 import logging
 import math
-import threading
-import types
-from concurrent.futures import TimeoutError as _FutureTimeout
-from functools import partial
+import re
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Callable, Mapping
 
 import contourpy
 import numpy as np
 
 import dfcn
+from dfcn.phase import phase_portrait
+from dfcn.response import (GaussianLoad, ResponseSolver, asymptotic_response,
+                           flamant)
+from dfcn.slab import slab as slab_profile
+from dfcn.spectrum import low_q, spectrum
 
-from .state import CONTROLS, VIEWS, Explorer
+from . import figures
+from .state import CONTROLS, VIEW_NAMES, Explorer
 
-__all__ = ["PartData", "Scene", "PARTS", "Unavailable", "SOURCES", "star_of"]
+__all__ = ["PartData", "Part", "View", "Scene", "PARTS", "VIEWS", "SOURCES",
+           "star_of", "compute_part", "response_support", "is_slow_response",
+           "slab_is_numerical"]
 
 log = logging.getLogger("dfcn.app")
 
@@ -62,37 +65,8 @@ N_MAP_Z = 161
 #: The paper's contour levels of Fig. hvcontour (sigma_zz, load of 2 eps).
 HVCONTOUR_LEVELS = (-0.001, 0.0, 0.001, 0.005, 0.007, 0.01, 0.014, 0.02,
                     0.028, 0.04, 0.056, 0.08)
-
-
-class Unavailable(Exception):
-    """A dfcn function the view needs has not landed yet."""
-
-
-#: Where each solver function lives (it is re-exported as ``dfcn.<name>``
-#: once its module has landed; until then it is looked up in the module).
-_HOME = {"slab": "slab", "phase_portrait": "phase", "spectrum": "spectrum",
-         "low_q": "spectrum", "GaussianLoad": "response",
-         "ResponseSolver": "response", "flamant": "response",
-         "asymptotic_response": "response"}
-
-
-def _lookup(name):
-    """The public dfcn function ``name``, or None if it has not landed."""
-    fn = getattr(dfcn, name, None)
-    if fn is None or isinstance(fn, types.ModuleType):
-        try:
-            module = importlib.import_module(f"dfcn.{_HOME[name]}")
-        except ImportError:
-            return None
-        fn = getattr(module, name, None)
-    return fn
-
-
-def _api(name):
-    fn = _lookup(name)
-    if fn is None:
-        raise Unavailable(f"dfcn.{name} has not landed in the solver")
-    return fn
+#: Time budget (seconds) of one slow part's solve.
+SOLVE_BUDGET_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -103,15 +77,16 @@ class PartData:
     ----------
     sources : dict
         ``{source name: {column: 1-D array}}`` for the named
-        ColumnDataSources of the part (:data:`SOURCES`); absent or empty
-        when the part failed.
+        ColumnDataSources of the part; absent or empty when the part
+        failed (the page clears them).
     readouts : dict
         ``{label: text}`` shown next to the plot.
     message : str or None
         Shown instead of the plot's content when the part could not be
         computed.
     meta : dict
-        Other display data (axis labels, contour lines, image geometry).
+        Other display data (axis labels, contour lines, image geometry);
+        ``busy`` marks a part still computing (its ``message`` says so).
     """
 
     sources: Mapping[str, Mapping[str, np.ndarray]] = field(default_factory=dict)
@@ -122,16 +97,66 @@ class PartData:
 
 @dataclass(frozen=True)
 class Part:
-    view: str | None       # tab the part belongs to (None: always visible)
-    key: Callable          # Scene -> hashable tuple of what it depends on
-    sources: tuple         # names of its ColumnDataSources
-    # Scene -> why computing the part may take long now ("" if it will not),
-    # for the "Solving..." message; such a part is computed off the IO loop
-    # (see Scene).  None: never slow.
+    """One piece of the page computed as a unit.
+
+    Attributes
+    ----------
+    name : str
+    view : str or None
+        The tab it belongs to (None: always visible).
+    key : callable
+        ``key(state) -> tuple`` of what it depends on.
+    compute : callable
+        ``compute(scene) -> PartData``.
+    sources : dict
+        ``{source name: column names}`` of its ColumnDataSources.
+    slow : callable or None
+        ``slow(scene) -> str``: why computing it now may take long ("" if
+        it will not); None: never slow.
+    canvas_readouts : bool
+        Readouts drawn on the plot's canvas (views driven by live sliders:
+        an HTML pane costs the browser a style recalculation per change).
+    """
+
+    name: str
+    view: str | None
+    key: Callable
+    compute: Callable
+    sources: Mapping[str, tuple] = field(default_factory=dict)
     slow: Callable | None = None
+    canvas_readouts: bool = False
 
 
-# -- keys: what each part depends on ----------------------------------------
+@dataclass(frozen=True)
+class View:
+    """One tab of the page.
+
+    Attributes
+    ----------
+    name, title : str
+    parts : tuple of Part
+    controls : tuple of str
+        The controls (:data:`app.state.CONTROLS`) it depends on; the page
+        opens the sidebar cards holding them.
+    explanation : (str, str)
+        Two lines of plain explanation, and the equations.
+    figures : type
+        The class of :mod:`app.figures` drawing it.
+    preset : str
+        The figure preset (:data:`app.state.FIGURE_PRESETS`) showing it
+        best.
+    """
+
+    name: str
+    title: str
+    parts: tuple
+    controls: tuple
+    explanation: tuple
+    figures: type
+    preset: str
+
+
+# -- what the app needs from the solver (adapters) ---------------------------
 
 @lru_cache(maxsize=64)
 def _star(spec):
@@ -142,6 +167,51 @@ def star_of(state):
     """The :class:`dfcn.Star` of the state (ValueError if invalid)."""
     return _star(state.star_spec)
 
+
+def _lowq_cd(lq):
+    """``(c, D)`` tuples of the two slow branches (Eq. kab)."""
+    return (lq.c_plus, lq.c_minus), (lq.D_plus, lq.D_minus)
+
+
+def response_support(c, D, width, z):
+    """Half width of the x window that holds the response at depth ``z``.
+
+    The peaks travel at the largest speed ``c`` and spread like
+    ``sqrt(2 D z)`` (Eq. kab); the load has width ``width``.  The response
+    solver will provide its own support estimate (``ResponseSolver``'s
+    support API, from the isotropic branch); this function is then replaced
+    by a call to it.
+    """
+    z = max(z, 0.0) if math.isfinite(z) else 0.0
+    w = abs(width) if math.isfinite(width) else 0.0
+    return max(4.0 * w, 2.0, 1.25 * (c * z + 4.0 * math.sqrt(2 * D * z)))
+
+
+#: Above this diffusion constant D (Eq. kab; p <~ 1.07 on the horizontal
+#: line) a response can take seconds (a fine, long wavenumber grid).
+_SLOW_D = 8.0
+
+
+def is_slow_response(D):
+    """Whether a response with diffusion constant ``D`` may take seconds.
+
+    A cost rule of the response solver; the solver will provide a cost
+    hint (from the isotropic branch) and this function is then replaced by
+    a call to it.
+    """
+    return D > _SLOW_D
+
+
+def slab_is_numerical(star, top, bottom):
+    """Whether :func:`dfcn.slab` solves this slab numerically (seconds)
+    rather than in closed form (the horizontal star with ``P0 = P1`` at
+    the top and ``P3 = P4`` at the bottom, Eq. solns).  Mirrors
+    ``dfcn.slab``'s own choice; the slab solver will expose it."""
+    return not (star.is_horizontal and top.get(0) == top.get(1)
+                and bottom.get(3) == bottom.get(4))
+
+
+# -- keys: what each part depends on ----------------------------------------
 
 def _star_key(s: Explorer):
     return ("rotated", float(s.phi_deg)) if s.orientation == "rotated" \
@@ -174,47 +244,20 @@ def _slab_key(s):
             tuple((n, bcs[n]) for n in faces[1]), float(s.slab_depth))
 
 
-def _bvp(scene):
-    return "numerical boundary-value problem"
-
-
-#: Above this diffusion constant D (Eq. kab; p <~ 1.07 on the horizontal
-#: line) a response may take long: it spreads over |x| ~ D / c and its
-#: wavenumber grid is fine and long (the map at D ~ 10: 0.1 s, D ~ 600:
-#: seconds).  Below it, it is computed in line: through the worker thread
-#: every update costs a thread hand-over, which adds 15-25% to the latency
-#: of 20 concurrent sessions.
-_FAR_D = 8.0
-
-
-def _far(scene):
-    if scene.spread()[1] <= _FAR_D:
+def _slow_slab(scene):
+    star = _star_or_none(scene.state)
+    if star is None:
         return ""
-    return "near p = 1 the response spreads far: a fine wavenumber grid"
+    top, bottom = scene.faces()
+    if slab_is_numerical(star, top, bottom):
+        return "numerical boundary-value problem"
+    return ""
 
 
-#: The parts of the page: view, key function, source names.
-
-PARTS = {
-    "fixed": Part(None, lambda s: _fixed_key(s), ()),
-    "phase": Part("phase", lambda s: _fixed_key(s) + _slab_key(s),
-                  ("phase_fixed_line", "phase_tangent", "phase_flow",
-                   "phase_arrows", "phase_regions", "phase_point",
-                   "phase_slab"), slow=_bvp),
-    "spectrum": Part("spectrum", lambda s: _fixed_key(s) + (
-        float(s.q_max), s.q_scale), ("spectrum", "spectrum_lowq")),
-    "response": Part("response", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.z), s.response_scale), ("response",), slow=_far),
-    "map": Part("map", lambda s: _fixed_key(s) + _load_key(s) + (
-        float(s.map_depth),), ("map_image", "map_contours"), slow=_far),
-    "map_marker": Part("map", lambda s: (float(s.z), float(s.map_depth)),
-                       ("map_marker",)),
-    "slab": Part("slab", lambda s: _star_key(s) + _slab_key(s), ("slab",),
-                 slow=_bvp),
-}
-
-#: Source name -> the part that fills it.
-SOURCES = {src: name for name, part in PARTS.items() for src in part.sources}
+def _slow_response(scene):
+    if is_slow_response(scene.spread()[1]):
+        return "near p = 1 the response spreads far: a fine wavenumber grid"
+    return ""
 
 
 class _LRU:
@@ -223,18 +266,14 @@ class _LRU:
     def __init__(self, maxsize):
         self.maxsize = maxsize
         self._d = OrderedDict()
-        self._lock = threading.Lock()   # slow parts run in a worker thread
 
     def get(self, key, make):
-        with self._lock:
-            if key in self._d:
-                self._d.move_to_end(key)
-                return self._d[key]
-        value = make()                  # not under the lock: may be slow
-        with self._lock:
-            self._d[key] = value
-            if len(self._d) > self.maxsize:
-                self._d.popitem(last=False)
+        if key in self._d:
+            self._d.move_to_end(key)
+            return self._d[key]
+        value = self._d[key] = make()
+        if len(self._d) > self.maxsize:
+            self._d.popitem(last=False)
         return value
 
 
@@ -244,7 +283,17 @@ def _fmt(x, digits=6):
     x = float(x)
     if not math.isfinite(x):
         return str(x)
+    if x != 0.0 and abs(x) < 1e-13:
+        return "0"                      # rounding noise (a force of 1e-18)
     return f"{x:.{digits}g}"
+
+
+_REPR = re.compile(r"np\.(?:float|int|complex)\d*\(([^()]*)\)")
+
+
+def _plain(text):
+    """A message without Python reprs (``np.float64(-1.0)`` -> ``-1.0``)."""
+    return _REPR.sub(r"\1", str(text))
 
 
 class Scene:
@@ -259,33 +308,27 @@ class Scene:
     hold : callable, optional
         Returns a context manager within which all renders of one change
         are sent to the browser as one message (``panel.io.hold``).
-    background : concurrent.futures.Executor, optional
-        Where *slow* parts are computed: the slab and phase views, whose
-        numerical boundary-value problems can take seconds, and the response
-        and map near p = 1, which can too (``_FAR_D``).  A slow part that is not done
-        after ``wait`` seconds shows a "solving" message and is rendered
-        when it finishes (through ``defer``), so the server keeps answering
-        meanwhile.  Without an executor everything is computed in line.
+    jobs : app.work.Jobs, optional
+        Where *slow* parts are computed (a killable child process each; a
+        new input kills the solve it supersedes).  Without it everything is
+        computed in line.
     defer : callable, optional
         ``defer(fn)`` runs ``fn()`` on the server's event loop (with the
-        document locked); needed with ``background``.
-    wait : float
-        Seconds a slow part may take in line before going to the background.
+        document locked); needed with ``jobs``.
 
     Attributes
     ----------
     calls : collections.Counter
-        How often each part has been computed (the tests count them).
+        How often each part has been computed here (the tests count them).
     """
 
-    def __init__(self, state, render=None, *, hold=None, background=None,
-                 defer=None, wait=0.15):
+    def __init__(self, state, render=None, *, hold=None, jobs=None,
+                 defer=None):
         self.state = state
         self._render = render or (lambda name, data: None)
         self._hold = hold or contextlib.nullcontext
-        self._pool = background
+        self._jobs = jobs
         self._defer = defer
-        self._wait = wait
         self.calls = Counter()
         self.refreshes = 0
         self.current = {}       # part name -> PartData on the page
@@ -316,23 +359,13 @@ class Scene:
             for name, key in todo:
                 self._keys[name] = key
                 slow = PARTS[name].slow
-                why = slow(self) if slow and self._pool is not None else ""
+                why = slow(self) if slow and self._jobs is not None else ""
                 if why:
-                    fut = self._pool.submit(self._compute_if_current, name,
-                                            key)
-                    try:
-                        data = fut.result(timeout=self._wait)
-                    except _FutureTimeout:
-                        fut.add_done_callback(lambda f, n=name, k=key:
-                                              self._defer(partial(
-                                                  self._finish, n, k, f)))
-                        self._render(name, PartData(
-                            message=f"Solving… ({why}; the page stays "
-                                    "live)",
-                            meta={"busy": True}))
-                        continue
-                else:
-                    data = self.compute(name)
+                    self._submit(name, key, why)
+                    continue
+                if self._jobs is not None:
+                    self._jobs.cancel(name)     # superseded by this answer
+                data = self.compute(name)
                 self.current[name] = data
                 self._render(name, data)
             self._render_sync()
@@ -341,16 +374,53 @@ class Scene:
         self._render("_sync", PartData(
             sources={"sync": {"n": np.array([self.refreshes])}}))
 
-    def _compute_if_current(self, name, key):
-        if PARTS[name].key(self.state) != key:
-            return None                         # superseded: skip the work
-        return self.compute(name)
+    def _submit(self, name, key, why):
+        later = (lambda fn: self._defer(fn))
+        self._jobs.submit(
+            name, compute_part, self.state.controls(), name,
+            budget_s=SOLVE_BUDGET_S,
+            on_done=lambda out: later(partial(self._finish, name, key, out)),
+            on_progress=lambda f, m: later(partial(self._progress, name, key,
+                                                   why, f, m)))
+        self._render(name, _busy(why))
 
-    def _finish(self, name, key, fut):
-        """Render a slow part computed in the background (event loop)."""
-        data = fut.result()
-        if data is None or self._keys.get(name) != key:
+    def _progress(self, name, key, why, fraction, message):
+        if self._keys.get(name) == key and self.busy(name):
+            self._render(name, _busy(why, fraction, message))
+
+    def busy(self, name=None):
+        """Parts (or whether part ``name``) still computing in a job."""
+        if self._jobs is None:
+            return [] if name is None else False
+        return self._jobs.running(name)
+
+    def cancel(self, view=None):
+        """Stop the slow solves of ``view`` (default: visible); the plot
+        says so and a new input solves again."""
+        view = view or self.state.view
+        with self._hold():
+            for name, part in PARTS.items():
+                if part.view == view and self.busy(name):
+                    self._jobs.cancel(name)
+                    data = PartData(message=(
+                        "Cancelled: no solution is drawn. Change a control "
+                        "to solve again."))
+                    self.current[name] = data
+                    self._render(name, data)
+            self.refreshes += 1
+            self._render_sync()
+
+    def _finish(self, name, key, outcome):
+        """Render a slow part computed in a job (on the event loop)."""
+        if self._keys.get(name) != key:
             return                              # superseded meanwhile
+        if outcome.status == "done":
+            data = outcome.value
+        else:
+            data = PartData(message=(
+                f"No solution drawn: the solve was {outcome.message}. "
+                "Try other values (a shallower slab, densities closer "
+                "to the fixed point)."))
         self.refreshes += 1
         with self._hold():
             self.current[name] = data
@@ -361,25 +431,33 @@ class Scene:
         """Compute part ``name`` (counted in :attr:`calls`), never raising."""
         self.calls[name] += 1
         try:
-            return getattr(self, f"_compute_{name}")()
-        except Unavailable as exc:
-            return PartData(message=f"This view is not available yet: {exc}.")
+            return PARTS[name].compute(self)
         except ValueError as exc:
-            return PartData(message=f"Outside the model: {exc}")
+            return PartData(message=f"Outside the model: {_plain(exc)}")
+        except MemoryError:
+            return PartData(message="Stopped: this solve needs more memory "
+                                    "than one page may use.")
         except Exception as exc:  # never a traceback for user input
             log.warning("%s view failed for %s: %s: %s", name,
                         self.state.controls(), type(exc).__name__, exc)
             return PartData(message=f"The solver failed here "
-                                    f"({type(exc).__name__}: {exc}).")
+                                    f"({type(exc).__name__}: "
+                                    f"{_plain(exc)}).")
 
     # -- shared solver objects ---------------------------------------------
     def star(self):
         return _star(self.state.star_spec)
 
+    def faces(self):
+        """``(top, bottom)``: the slab's entering densities by direction."""
+        star = self.star()
+        bcs = self.state.boundary_all
+        return ({n: bcs[n] for n in star.top},
+                {n: bcs[n] for n in star.bottom})
+
     def fixed(self):
         """``(star, FixedPoint, kwargs)``; kwargs select it in dfcn calls."""
-        s = self.state
-        return self._fixed.get(_fixed_key(s), self._make_fixed)
+        return self._fixed.get(_fixed_key(self.state), self._make_fixed)
 
     def _make_fixed(self):
         s = self.state
@@ -396,13 +474,13 @@ class Scene:
         star, fp, kw = self.fixed()
         kw = dict(kw)
         p = kw.pop("p", None)
-        return _api("low_q")(star, p, **kw)
+        return low_q(star, p, **kw)
 
     def load(self):
         star = self.star()
         amps = self.state.amplitudes_all
-        return _api("GaussianLoad")({n: amps[n] for n in star.top},
-                                    float(self.state.width))
+        return GaussianLoad({n: amps[n] for n in star.top},
+                            float(self.state.width))
 
     def solver(self):
         s = self.state
@@ -418,207 +496,24 @@ class Scene:
         return self._slabs.get(_star_key(s) + _slab_key(s), self._make_slab)
 
     def _make_slab(self):
-        star = self.star()
-        bcs = self.state.boundary_all
-        top = {n: bcs[n] for n in star.top}
-        bottom = {n: bcs[n] for n in star.bottom}
-        return _api("slab")(star, top, bottom, float(self.state.slab_depth))
+        top, bottom = self.faces()
+        return slab_profile(self.star(), top, bottom,
+                            float(self.state.slab_depth))
 
     def spread(self):
-        """``(c, D)`` setting the x range of responses (largest c, D)."""
-        try:
-            lq = self.low_q()
-        except (ValueError, Unavailable):
-            return 1.0, 1.0
-        c, D = _lowq_cd(lq)
-        return max(abs(v) for v in c), max(abs(v) for v in D)
-
-    # -- the parts ---------------------------------------------------------
-    def _compute_fixed(self):
-        star, fp, kw = self.fixed()
-        ro = {"star": f"{star.name}",
-              "P0..P5": ", ".join(_fmt(v, 5) for v in fp.P),
-              "anisotropy A, tilt α": f"{_fmt(fp.anisotropy, 5)}, "
-                                      f"{_fmt(math.degrees(fp.tilt), 5)}°"}
-        try:
-            lq = self.low_q()
-            c, D = _lowq_cd(lq)
-            # One value for the symmetric stars; (plus, minus) otherwise.
-            ro["D"] = ", ".join(dict.fromkeys(_fmt(v) for v in D))
-            ro["c"] = ", ".join(dict.fromkeys(_fmt(v) for v in c))
-        except Unavailable:
-            ro["D, c"] = "not available yet"
-        except ValueError as exc:
-            ro["D, c"] = f"— ({exc})"
-        if kw.get("p") is not None:
-            nu1, nu2 = dfcn.poisson_ratios(star, kw["p"])
-            ro["ν1, ν2"] = f"{_fmt(nu1)}, {_fmt(nu2)}"
-        else:
-            ro["ν1, ν2"] = "— (defined on the unsheared line, tilt 0)"
-        return PartData(readouts=ro)
-
-    def _compute_spectrum(self):
-        s = self.state
-        star, fp, kw = self.fixed()
-        kw = dict(kw)
-        p = kw.pop("p", None)
-        if s.q_scale == "log":
-            q = np.logspace(math.log10(s.q_max) - 7, math.log10(s.q_max), N_Q)
-        else:
-            q = np.linspace(0.0, s.q_max, N_Q)
-        kappa = np.asarray(_api("spectrum")(star, p, q, **kw))
-        k = kappa.shape[1]
-        log = s.q_scale == "log"
-        # On log axes the same columns hold |Re kappa| and |Im kappa|.
-        shown = (lambda v: np.where(np.abs(v) > 0, np.abs(v), np.nan)) \
-            if log else (lambda v: v)
-        cols = {"q": q}
-        for j in range(6):
-            kj = kappa[:, j] if j < k else np.full(len(q), np.nan + 0j)
-            re, im = kj.real, kj.imag
-            dec = re <= 0.0
-            cols[f"re_dec_{j}"] = shown(np.where(dec, re, np.nan))
-            cols[f"re_grow_{j}"] = shown(np.where(dec, np.nan, re))
-            cols[f"im_dec_{j}"] = shown(np.where(dec, im, np.nan))
-            cols[f"im_grow_{j}"] = shown(np.where(dec, np.nan, im))
-        ro = {"branches": f"{k} ({int(np.sum(kappa[-1].real < 0))} decaying "
-                          f"at q = {_fmt(q[-1], 3)})"}
-        lowq = {"q": q[:0], "re": q[:0], "im_p": q[:0], "im_m": q[:0]}
+        """``(c, D)``: the largest speed and diffusion constant of the slow
+        pair (Eq. kab), ``(1, 1)`` where they do not exist."""
         try:
             c, D = _lowq_cd(self.low_q())
-            # The low-q form, drawn where it stays within the plot.
-            re_dec = kappa.real[kappa.real <= 0]
-            floor = 1.5 * np.max(-re_dec) if re_dec.size else 1.0
-            qq = q[max(D) * q ** 2 <= floor] if max(D) > 0 else q
-            lowq = {"q": qq, "re": shown(-D[0] * qq ** 2),
-                    "im_p": shown(c[0] * qq),
-                    "im_m": np.full(qq.size, np.nan) if log else -c[-1] * qq}
-            ro["low q"] = ("κ ≈ −D q² ± i c q, D = "
-                           + ", ".join(dict.fromkeys(map(_fmt, D)))
-                           + ", c = " + ", ".join(dict.fromkeys(map(_fmt, c))))
-        except (ValueError, Unavailable) as exc:
-            ro["low q"] = f"— ({exc})"
-        return PartData(sources={"spectrum": cols, "spectrum_lowq": lowq},
-                        readouts=ro, meta={"k": k})
+        except ValueError:
+            return 1.0, 1.0
+        return max(abs(v) for v in c), max(abs(v) for v in D)
 
-    def _x_half(self, z):
+    def x_half(self, z):
+        """Half width of the response's x window at depth ``z``."""
         c, D = self.spread()
-        w = abs(float(self.state.width))
-        z = max(z, 0.0) if math.isfinite(z) else 0.0   # dfcn validates z
-        w = w if math.isfinite(w) else 0.0
-        return max(4.0 * w, 2.0, 1.25 * (c * z + 4.0 * math.sqrt(2 * D * z)))
+        return response_support(c, D, float(self.state.width), z)
 
-    def _compute_response(self):
-        s = self.state
-        z = float(s.z)
-        star, fp, kw = self.fixed()
-        x = np.linspace(-self._x_half(z), self._x_half(z), N_X)
-        ev = self.solver()
-        r = ev(x, z)
-        szz, sxx, sxz = (np.asarray(a).reshape(-1) for a in
-                         (r.sigma_zz, r.sigma_xx, r.sigma_xz))
-        fz, fx = ev.force_z, ev.force_x
-        ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
-              "total force (Fz, Fx)": f"{_fmt(fz)}, {_fmt(fx)}"}
-        fl = asym = np.full_like(x, np.nan)
-        if z > 0:
-            fl = np.asarray(_api("flamant")(x, z, fz, force_x=fx)[0])
-            try:
-                asym = np.asarray(ev.asymptote(x, z).sigma_zz).reshape(-1)
-            except ValueError as exc:
-                ro["two-Gaussian asymptote"] = f"— ({exc})"
-        if s.response_scale == "scaled" and z > 0:
-            f = math.sqrt(z)
-            xs = x / z
-            cols = {"x": xs, "szz": f * szz, "sxx": f * sxx, "sxz": f * sxz,
-                    "flamant": f * fl, "asym": f * asym}
-            labels = ("x / z", "√z · σ")
-        else:
-            cols = {"x": x, "szz": szz, "sxx": sxx, "sxz": sxz,
-                    "flamant": fl, "asym": asym}
-            labels = ("x", "σ")
-        return PartData(sources={"response": cols}, readouts=ro,
-                        meta={"labels": labels})
-
-    def _compute_map(self):
-        s = self.state
-        zmax = float(s.map_depth)
-        if not (zmax > 0):
-            raise ValueError(f"map depth must be > 0; got {zmax!r}")
-        xh = self._x_half(zmax) / 1.25
-        x = np.linspace(-xh, xh, N_MAP_X)
-        z = np.linspace(0.0, zmax, N_MAP_Z)
-        r = self.solver()(x, z, fields="sigma_zz")     # all the map shows
-        img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
-        deep = img[z >= 0.1 * zmax]
-        hi = float(np.quantile(deep, 0.999)) if deep.size else float(img.max())
-        hi = hi if hi > 0 else float(np.max(np.abs(img))) or 1.0
-        levels = [lv * hi / HVCONTOUR_LEVELS[-1] for lv in HVCONTOUR_LEVELS]
-        ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
-              "colour range": f"{_fmt(-0.125 * hi, 3)} .. {_fmt(hi, 3)}",
-              "contour levels": ", ".join(_fmt(v, 3) for v in levels)}
-        gen = contourpy.contour_generator(x, z, img)
-        lines = [ln for lv in levels for ln in gen.lines(lv) if len(ln) > 1]
-        return PartData(
-            sources={"map_image": {"image": [img], "x": [-xh], "y": [0.0],
-                                   "dw": [2 * xh], "dh": [zmax]},
-                     "map_contours": {"xs": [ln[:, 0] for ln in lines],
-                                      "ys": [ln[:, 1] for ln in lines]}},
-            readouts=ro,
-            meta={"x": x, "z": z, "levels": levels, "high": hi,
-                  "low": -0.125 * hi})
-
-    def _compute_map_marker(self):
-        s = self.state
-        xh = 1e6
-        return PartData(sources={"map_marker": {
-            "x": np.array([-xh, xh]), "y": np.array([float(s.z)] * 2)}})
-
-    def _compute_slab(self):
-        prof = self.slab()
-        cols = {"z": np.asarray(prof.z, dtype=float)}
-        P = np.asarray(prof.P, dtype=float)
-        for n in range(6):
-            cols[f"P{n}"] = P[n]
-        cols["szz"] = np.asarray(prof.sigma_zz, dtype=float)
-        cols["sxx"] = np.asarray(prof.sigma_xx, dtype=float)
-        cols["sxz"] = np.asarray(prof.sigma_xz, dtype=float)
-        return PartData(sources={"slab": cols}, readouts=_slab_readouts(prof))
-
-    def _compute_phase(self):
-        star = self.star()
-        if not star.is_horizontal:
-            raise ValueError("the P1-P3 phase portrait (Fig. traj) is that of "
-                             "the horizontal star with symmetric loading; "
-                             "choose orientation = horizontal")
-        s = self.state
-        _, fp, _ = self.fixed()
-        bcs = s.boundary_all
-        # Window: the paper's [0, 4]^2, grown to show the slab's data and
-        # the current fixed point.
-        top = max([4.0] + [1.15 * v for v in (bcs[0], bcs[1], bcs[3], bcs[4],
-                                              fp.P[1], fp.P[3])
-                           if math.isfinite(v)])
-        top = min(top, 1e6)
-        depth = float(s.slab_depth)
-        pp = self._portraits.get((top, depth), lambda: _api("phase_portrait")(
-            p1_max=top, p3_max=top, depth=depth))
-        src = _portrait_sources(pp)
-        ro = {"regions": "dark: " + pp.region_names[0] + "; light: "
-              + pp.region_names[1]}
-        src["phase_point"] = {"x": np.array([fp.P[1]]),
-                              "y": np.array([fp.P[3]])}
-        try:
-            prof = self.slab()
-            tr = pp.trajectory(prof)
-            src["phase_slab"] = {"x": tr[0], "y": tr[1]}
-            ro.update(_slab_readouts(prof))
-        except ValueError as exc:
-            src["phase_slab"] = {"x": np.zeros(0), "y": np.zeros(0)}
-            ro["slab"] = f"— ({exc})"
-        return PartData(sources=src, readouts=ro, meta={"window": top})
-
-    # -- export ------------------------------------------------------------
     def csv(self, view=None):
         """CSV text of the data on screen in ``view`` (default: visible).
 
@@ -627,7 +522,7 @@ class Scene:
         """
         view = view or self.state.view
         out = io.StringIO()
-        out.write(f"# dfcn explorer: {VIEWS[view]}\n")
+        out.write(f"# dfcn explorer: {VIEWS[view].title}\n")
         out.write(f"# dfcn {getattr(dfcn, '__version__', '?')}\n")
         for c, v in self.state.controls().items():
             out.write(f"# {c} = {v}\n")
@@ -635,10 +530,8 @@ class Scene:
         if fixed is not None:
             for k, v in fixed.readouts.items():
                 out.write(f"# {k}: {v}\n")
-        for name, part in PARTS.items():
-            if part.view != view:
-                continue
-            data = self.current.get(name)
+        for part in VIEWS[view].parts:
+            data = self.current.get(part.name)
             if data is None:
                 continue
             for k, v in data.readouts.items():
@@ -647,21 +540,348 @@ class Scene:
                 out.write(f"# message: {data.message}\n")
             for src, cols in data.sources.items():
                 _write_table(out, src, cols)
-            if name == "map" and data.message is None:
+            if part.name == "map" and data.message is None:
                 _write_map(out, data)
         return out.getvalue()
 
 
+def _busy(why, fraction=None, message=""):
+    done = "" if fraction is None else f" {100 * fraction:.0f}%"
+    more = f" {message}" if message else ""
+    return PartData(message=f"Solving…{done} ({why}; the page stays live)"
+                            f"{more}", meta={"busy": True})
+
+
+def compute_part(controls, name, progress=None):
+    """Part ``name`` of the scene ``controls`` (run in a job's process)."""
+    return Scene(Explorer(**controls)).compute(name)
+
+
+# -- the parts ------------------------------------------------------------
+def _compute_fixed(scene):
+    star, fp, kw = scene.fixed()
+    ro = {"star": f"{star.name}",
+          "P0..P5": ", ".join(_fmt(v, 5) for v in fp.P),
+          "anisotropy A, tilt α": f"{_fmt(fp.anisotropy, 5)}, "
+                                  f"{_fmt(math.degrees(fp.tilt), 5)}°"}
+    try:
+        lq = scene.low_q()
+        c, D = _lowq_cd(lq)
+        # One value for the symmetric stars; (plus, minus) otherwise.
+        ro["D"] = ", ".join(dict.fromkeys(_fmt(v) for v in D))
+        ro["c"] = ", ".join(dict.fromkeys(_fmt(v) for v in c))
+    except ValueError as exc:
+        ro["D, c"] = f"— ({_plain(exc)})"
+    if kw.get("p") is not None:
+        nu1, nu2 = dfcn.poisson_ratios(star, kw["p"])
+        ro["ν1, ν2"] = f"{_fmt(nu1)}, {_fmt(nu2)}"
+    else:
+        ro["ν1, ν2"] = "— (defined on the unsheared line, tilt 0)"
+    return PartData(readouts=ro)
+
+
+def _compute_spectrum(scene):
+    s = scene.state
+    star, fp, kw = scene.fixed()
+    kw = dict(kw)
+    p = kw.pop("p", None)
+    if s.q_scale == "log":
+        q = np.logspace(math.log10(s.q_max) - 7, math.log10(s.q_max), N_Q)
+    else:
+        q = np.linspace(0.0, s.q_max, N_Q)
+    kappa = np.asarray(spectrum(star, p, q, **kw))
+    k = kappa.shape[1]
+    log = s.q_scale == "log"
+    # On log axes the same columns hold |Re kappa| and |Im kappa|.
+    shown = (lambda v: np.where(np.abs(v) > 0, np.abs(v), np.nan)) \
+        if log else (lambda v: v)
+    cols = {"q": q}
+    for j in range(6):
+        kj = kappa[:, j] if j < k else np.full(len(q), np.nan + 0j)
+        re, im = kj.real, kj.imag
+        dec = re <= 0.0
+        cols[f"re_dec_{j}"] = shown(np.where(dec, re, np.nan))
+        cols[f"re_grow_{j}"] = shown(np.where(dec, np.nan, re))
+        cols[f"im_dec_{j}"] = shown(np.where(dec, im, np.nan))
+        cols[f"im_grow_{j}"] = shown(np.where(dec, np.nan, im))
+    ro = {"branches": f"{k} ({int(np.sum(kappa[-1].real < 0))} decaying "
+                      f"at q = {_fmt(q[-1], 3)})"}
+    lowq = {"q": q[:0], "re": q[:0], "im_p": q[:0], "im_m": q[:0]}
+    try:
+        c, D = _lowq_cd(scene.low_q())
+        # The low-q form, drawn where it stays within the plot.
+        re_dec = kappa.real[kappa.real <= 0]
+        floor = 1.5 * np.max(-re_dec) if re_dec.size else 1.0
+        qq = q[max(D) * q ** 2 <= floor] if max(D) > 0 else q
+        lowq = {"q": qq, "re": shown(-D[0] * qq ** 2),
+                "im_p": shown(c[0] * qq),
+                "im_m": np.full(qq.size, np.nan) if log else -c[-1] * qq}
+        ro["low q"] = ("κ ≈ −D q² ± i c q, D = "
+                       + ", ".join(dict.fromkeys(map(_fmt, D)))
+                       + ", c = " + ", ".join(dict.fromkeys(map(_fmt, c))))
+    except ValueError as exc:
+        ro["low q"] = f"— ({_plain(exc)})"
+    return PartData(sources={"spectrum": cols, "spectrum_lowq": lowq},
+                    readouts=ro, meta={"k": k})
+
+
+def _compute_response(scene):
+    s = scene.state
+    z = float(s.z)
+    star, fp, kw = scene.fixed()
+    x = np.linspace(-scene.x_half(z), scene.x_half(z), N_X)
+    ev = scene.solver()
+    r = ev(x, z)
+    szz, sxx, sxz = (np.asarray(a).reshape(-1) for a in
+                     (r.sigma_zz, r.sigma_xx, r.sigma_xz))
+    fz, fx = ev.force_z, ev.force_x
+    ro = {"applied load": _load_text(scene),
+          "error estimate": _fmt(float(np.max(r.error_estimate)), 3),
+          "total force (Fz, Fx)": f"{_fmt(fz)}, {_fmt(fx)}"}
+    fl = asym = np.full_like(x, np.nan)
+    if z > 0:
+        fl = np.asarray(flamant(x, z, fz, force_x=fx)[0])
+        try:
+            asym = np.asarray(ev.asymptote(x, z).sigma_zz).reshape(-1)
+        except ValueError as exc:
+            ro["two-Gaussian asymptote"] = f"— ({_plain(exc)})"
+    if s.response_scale == "scaled" and z > 0:
+        f = math.sqrt(z)
+        xs = x / z
+        cols = {"x": xs, "szz": f * szz, "sxx": f * sxx, "sxz": f * sxz,
+                "flamant": f * fl, "asym": f * asym}
+        labels = ("x / z", "√z · σ")
+    else:
+        cols = {"x": x, "szz": szz, "sxx": sxx, "sxz": sxz,
+                "flamant": fl, "asym": asym}
+        labels = ("x", "σ")
+    return PartData(sources={"response": cols}, readouts=ro,
+                    meta={"labels": labels})
+
+
+def _compute_map(scene):
+    s = scene.state
+    zmax = float(s.map_depth)
+    if not (zmax > 0):
+        raise ValueError(f"map depth must be > 0; got {zmax!r}")
+    xh = scene.x_half(zmax) / 1.25
+    x = np.linspace(-xh, xh, N_MAP_X)
+    z = np.linspace(0.0, zmax, N_MAP_Z)
+    r = scene.solver()(x, z, fields="sigma_zz")     # all the map shows
+    img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
+    deep = img[z >= 0.1 * zmax]
+    hi = float(np.quantile(deep, 0.999)) if deep.size else float(img.max())
+    hi = hi if hi > 0 else float(np.max(np.abs(img))) or 1.0
+    levels = [lv * hi / HVCONTOUR_LEVELS[-1] for lv in HVCONTOUR_LEVELS]
+    ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
+          "colour range": f"{_fmt(-0.125 * hi, 3)} .. {_fmt(hi, 3)}",
+          "contour levels": ", ".join(_fmt(v, 3) for v in levels)}
+    gen = contourpy.contour_generator(x, z, img)
+    lines = [ln for lv in levels for ln in gen.lines(lv) if len(ln) > 1]
+    return PartData(
+        sources={"map_image": {"image": [img], "x": [-xh], "y": [0.0],
+                               "dw": [2 * xh], "dh": [zmax]},
+                 "map_contours": {"xs": [ln[:, 0] for ln in lines],
+                                  "ys": [ln[:, 1] for ln in lines]}},
+        readouts=ro,
+        meta={"x": x, "z": z, "levels": levels, "high": hi,
+              "low": -0.125 * hi})
+
+
+def _compute_map_marker(scene):
+    s = scene.state
+    xh = 1e6
+    return PartData(sources={"map_marker": {
+        "x": np.array([-xh, xh]), "y": np.array([float(s.z)] * 2)}})
+
+
+def _compute_slab(scene):
+    prof = scene.slab()
+    cols = {"z": np.asarray(prof.z, dtype=float)}
+    P = np.asarray(prof.P, dtype=float)
+    for n in range(6):
+        cols[f"P{n}"] = P[n]
+    cols["szz"] = np.asarray(prof.sigma_zz, dtype=float)
+    cols["sxx"] = np.asarray(prof.sigma_xx, dtype=float)
+    cols["sxz"] = np.asarray(prof.sigma_xz, dtype=float)
+    ro = _slab_readouts(prof)
+    if not prof.converged:
+        return PartData(readouts=ro, message=_unconverged(prof))
+    return PartData(sources={"slab": cols}, readouts=ro)
+
+
+def _compute_phase(scene):
+    star = scene.star()
+    if not star.is_horizontal:
+        raise ValueError("the P1-P3 phase portrait (Fig. traj) is that of "
+                         "the horizontal star with symmetric loading; "
+                         "choose orientation = horizontal")
+    s = scene.state
+    _, fp, _ = scene.fixed()
+    bcs = s.boundary_all
+    # Window: the paper's [0, 4]^2, grown to show the slab's data and
+    # the current fixed point.
+    top = max([4.0] + [1.15 * v for v in (bcs[0], bcs[1], bcs[3], bcs[4],
+                                          fp.P[1], fp.P[3])
+                       if math.isfinite(v)])
+    top = min(top, 1e6)
+    depth = float(s.slab_depth)
+    pp = scene._portraits.get((top, depth), lambda: phase_portrait(
+        p1_max=top, p3_max=top, depth=depth))
+    src = _portrait_sources(pp)
+    ro = {"regions": "dark: " + pp.region_names[0] + "; light: "
+          + pp.region_names[1]}
+    src["phase_point"] = {"x": np.array([fp.P[1]]),
+                          "y": np.array([fp.P[3]])}
+    try:
+        prof = scene.slab()
+        if not prof.converged:
+            raise ValueError(_unconverged(prof))
+        tr = pp.trajectory(prof)
+        src["phase_slab"] = {"x": tr[0], "y": tr[1]}
+        ro.update(_slab_readouts(prof))
+    except ValueError as exc:
+        src["phase_slab"] = {"x": np.zeros(0), "y": np.zeros(0)}
+        ro["slab"] = f"— ({_plain(exc)})"
+    return PartData(sources=src, readouts=ro, meta={"window": top})
+
+
+
+def _unconverged(prof):
+    why = f" ({_plain(prof.message)})" if prof.message else ""
+    return ("No solution drawn: the numerical slab solve did not converge"
+            f"{why}. A shallower slab or densities closer to the fixed point "
+            "can be solved.")
+
+
+def _load_text(scene):
+    """What load is applied: the entering chains' amplitudes and width."""
+    star = scene.star()
+    amps = scene.state.amplitudes_all
+    parts = [f"P{n} = {_fmt(amps[n], 4)}" for n in star.top if amps[n]]
+    return (", ".join(parts) or "none") + \
+        f" (width {_fmt(scene.state.width, 4)})"
+
+
+# -- the registry --------------------------------------------------------------
+
+def _cols(*names):
+    return tuple(names)
+
+
+_FIXED = Part("fixed", None, _fixed_key, _compute_fixed)
+
+_PHASE_SOURCES = {
+    "phase_fixed_line": _cols("x", "y"), "phase_tangent": _cols("x", "y"),
+    "phase_flow": _cols("xs", "ys"),
+    "phase_arrows": _cols("x0", "y0", "x1", "y1"),
+    "phase_regions": _cols("xs", "ys", "alpha"),
+    "phase_point": _cols("x", "y"), "phase_slab": _cols("x", "y")}
+
+_SPECTRUM_COLS = ("q", *(f"{c}_{j}" for j in range(6)
+                         for c in ("re_dec", "re_grow", "im_dec", "im_grow")))
+
+#: The views (tabs) of the page, in order.
+VIEWS = {v.name: v for v in (
+    View("phase", "Phase portrait",
+         (Part("phase", "phase", lambda s: _fixed_key(s) + _slab_key(s),
+               _compute_phase, _PHASE_SOURCES, slow=_slow_slab),),
+         controls=("orientation", "p", "tilt_deg", "slab_depth",
+                   *(f"bc{n}" for n in range(6))),
+         explanation=(
+             "Horizontally uniform slab, horizontal star, symmetric load "
+             "(P0 = P1, P2 = P5, P3 = P4). G = P1 + P3 is constant, so every "
+             "trajectory is a line of slope −1; on P1 P3 = 1 (thick dotted) "
+             "every point is a fixed point. Arrows: flow with increasing "
+             "depth z. Shaded: where deep slabs must start (Fig. traj(b)). "
+             "Red: the current slab; star: the current fixed point.",
+             "dP1/dz = −dP3/dz = 2G (1 − P1 P3) / ((1 + G)√3)   (Eq. hp13)"),
+         figures=figures.PhaseFigures,
+         preset="Fig. traj: P1-P3 phase portrait"),
+    View("spectrum", "Spectrum κ(q)",
+         (Part("spectrum", "spectrum", lambda s: _fixed_key(s) + (
+             float(s.q_max), s.q_scale), _compute_spectrum,
+             {"spectrum": _SPECTRUM_COLS,
+              "spectrum_lowq": _cols("q", "re", "im_p", "im_m")},
+             canvas_readouts=True),),
+         controls=("orientation", "phi_deg", "p", "tilt_deg", "q_max",
+                   "q_scale"),
+         explanation=(
+             "Fourier modes p_n ∝ exp(iqx + κz) of the equation linearised "
+             "about the fixed point. Thick coloured: Re κ < 0, the modes that "
+             "decay with depth and make up the response; grey: growing "
+             "modes; dashed: Im κ; black dotted: the low-q form.",
+             "dQ/dz = M(q) Q  (Eq. linearh);   κ ≈ −D q² ± i c q  (Eq. kab)"),
+         figures=figures.SpectrumFigures,
+         preset="Fig. hhspectrum(a): horizontal, p = 3"),
+    View("response", "Response at depth z",
+         (Part("response", "response", lambda s: _fixed_key(s)
+               + _load_key(s) + (float(s.z), s.response_scale),
+               _compute_response,
+               {"response": _cols("x", "szz", "sxx", "sxz", "flamant",
+                                  "asym")},
+               slow=_slow_response, canvas_readouts=True),),
+         controls=("orientation", "phi_deg", "p", "tilt_deg", "z",
+                   *(f"amp{n}" for n in range(6)), "width",
+                   "response_scale"),
+         explanation=(
+             "Linear response of the semi-infinite medium at the fixed point "
+             "to the Gaussian load on the entering chains, at depth z. "
+             "Dashed: Flamant (elastic half-plane, same force); dotted: the "
+             "two-Gaussian large-z form. Scaled: √z σ against x/z, as in "
+             "Fig. hhresponse(b).",
+             "p(x, z) = ∫dq Σ_j a_j(q) e^{κ_j z} e^{iqx} e_j  "
+             "(Eq. responseform);  σ = Σ_n v_n v_n P_n  (Eq. stresstensor)"),
+         figures=figures.ResponseFigures,
+         preset="Fig. hhresponse: horizontal, p = 3, scaled"),
+    View("map", "Response map σzz(x, z)",
+         (Part("map", "map", lambda s: _fixed_key(s) + _load_key(s)
+               + (float(s.map_depth),), _compute_map,
+               {"map_image": _cols("image", "x", "y", "dw", "dh"),
+                "map_contours": _cols("xs", "ys")},
+               slow=_slow_response, canvas_readouts=True),
+          Part("map_marker", "map", lambda s: (float(s.z),
+                                               float(s.map_depth)),
+               _compute_map_marker, {"map_marker": _cols("x", "y")})),
+         controls=("orientation", "phi_deg", "p", "tilt_deg", "z",
+                   *(f"amp{n}" for n in range(6)), "width", "map_depth"),
+         explanation=(
+             "σzz(x, z) of the same response (depth downward); the dashed "
+             "line marks the current depth z. Contours: the levels of Fig. "
+             "hvcontour, scaled to this map's colour range.",
+             "σzz = Σ_n cos²θ_n p_n(x, z)  (Eq. stresstensor)"),
+         figures=figures.MapFigures,
+         preset="Fig. hvcontour: vertical, P1 = P5 = 2x, map"),
+    View("slab", "Slab profile",
+         (Part("slab", "slab", lambda s: _star_key(s) + _slab_key(s),
+               _compute_slab,
+               {"slab": _cols("z", "szz", "sxx", "sxz",
+                              *(f"P{n}" for n in range(6)))},
+               slow=_slow_slab),),
+         controls=("orientation", "phi_deg", "slab_depth",
+                   *(f"bc{n}" for n in range(6))),
+         explanation=(
+             "Horizontally uniform slab 0 ≤ z ≤ d: the entering chains are "
+             "given at their face (top: those pointing down, bottom: those "
+             "pointing up), the outgoing ones are found. σzz is constant "
+             "(force balance).",
+             "v_n,z dP_n/dz = R_n(P)  (Eq. discretemaster with ∂x = 0; "
+             "closed form Eq. solns)"),
+         figures=figures.SlabFigures,
+         preset="Fig. soln(a): slab, G > 2 (tanh)"),
+)}
+
+assert tuple(VIEWS) == VIEW_NAMES, "app.state.VIEW_NAMES lists the views"
+
+#: Every part by name: the fixed-point readout, then each view's parts.
+PARTS = {"fixed": _FIXED,
+         **{p.name: p for v in VIEWS.values() for p in v.parts}}
+
+#: Source name -> the part that fills it.
+SOURCES = {src: name for name, part in PARTS.items() for src in part.sources}
+
+
 # -- helpers (data shaping only) -------------------------------------------
-
-def _lowq_cd(lq):
-    """``(c, D)`` tuples from dfcn.low_q's result (one or two branches)."""
-    if hasattr(lq, "c_plus"):
-        return ((lq.c_plus, lq.c_minus), (lq.D_plus, lq.D_minus))
-    D, c = lq[0], lq[1]
-    return tuple(np.atleast_1d(c).astype(float)), \
-        tuple(np.atleast_1d(D).astype(float))
-
 
 def _slab_readouts(prof):
     ro = {}
@@ -678,7 +898,7 @@ def _slab_readouts(prof):
         elif isinstance(v, (float, int, np.floating)):
             ro[label] = _fmt(v)
         elif str(v):
-            ro[label] = str(v)
+            ro[label] = _plain(v)
     if "type" not in ro:
         ro["type"] = "— (closed form only for the horizontal symmetric case)"
     return ro
@@ -740,21 +960,16 @@ class _ResponseEvaluator:
         self.p = kw.pop("p", None)
         self.kw = kw
         self.star = star
-        self._solver = _api("ResponseSolver")(star, self.p, load,
+        self._solver = ResponseSolver(star, self.p, load,
                                               RESPONSE_RTOL, **kw)
         self.force_z = float(self._solver.force_z)
         self.force_x = float(self._solver.force_x)
-        # The response and map parts may run in the session's worker thread
-        # while the other one runs in line (a tab change): the solver's
-        # caches grow as it answers, one caller at a time.
-        self._lock = threading.Lock()
 
     def __call__(self, x, z, fields="all"):
-        with self._lock:
-            return self._solver.evaluate(x, z, fields=fields)
+        return self._solver.evaluate(x, z, fields=fields)
 
     def asymptote(self, x, z):
         """Eq. responselargez with the same total forces (z > 0)."""
-        return _api("asymptotic_response")(self.star, self.p, x, z,
+        return asymptotic_response(self.star, self.p, x, z,
                                            self.force_z, self.force_x,
                                            **self.kw)

@@ -16,6 +16,8 @@ scene itself (so they are not put into the URL):
     the paper's three localised loads (Fig. hhresponse, Eq. vpertchoices);
     it sets the amplitudes ``amp0 .. amp5`` and the ``width``.  Its label
     follows the amplitudes: it reads ``"custom"`` unless they equal a preset.
+    Changing the star's orientation applies the new star's paper load
+    (:data:`STAR_LOADS`) when a paper load was applied.
 
 Load amplitudes and slab boundary densities are kept for all six directions;
 the ones that matter are those entering the medium for the current star
@@ -29,17 +31,12 @@ import math
 
 import param
 
-__all__ = ["Explorer", "VIEWS", "CONTROLS", "FIGURE_PRESETS", "LOAD_PRESETS",
+__all__ = ["Explorer", "VIEW_NAMES", "RANGES", "STAR_LOADS", "CONTROLS", "FIGURE_PRESETS", "LOAD_PRESETS",
            "CUSTOM", "DEFAULTS"]
 
-#: The views (tabs) of the page, in order, with their titles.
-VIEWS = {
-    "phase": "Phase portrait",
-    "spectrum": "Spectrum κ(q)",
-    "response": "Response at depth z",
-    "map": "Response map σzz(x, z)",
-    "slab": "Slab profile",
-}
+#: The views (tabs) of the page, in order (their records:
+#: ``app.scene.VIEWS``).
+VIEW_NAMES = ("phase", "spectrum", "response", "map", "slab")
 
 #: Label of a scene (or load) that matches no preset.
 CUSTOM = "custom"
@@ -85,6 +82,22 @@ DEFAULTS = {
 
 #: The controls: the parameters that make up a scene (and the URL).
 CONTROLS = tuple(DEFAULTS)
+
+#: The range of every numeric control (the sliders' ends; the URL is held
+#: to them): ``{control: (low, high)}``, both included.
+RANGES = {
+    "phi_deg": (-30.0, 0.0), "p": (1.0001, 1001.0),
+    "tilt_deg": (-30.0, 30.0), "z": (0.01, 1000.0), "width": (0.01, 10.0),
+    "map_depth": (0.5, 100.0), "q_max": (0.1, 1e4),
+    "slab_depth": (0.01, 1000.0),
+    **{f"amp{n}": (-100.0, 100.0) for n in range(6)},
+    **{f"bc{n}": (0.0, 1e6) for n in range(6)},
+}
+
+#: The paper's load for each star (Fig. hhresponse, Eq. vpertchoices): a
+#: change of orientation applies it when a paper load was applied before.
+STAR_LOADS = {"horizontal": "horizontal P0 = P1",
+              "vertical": "vertical P0 alone"}
 
 
 def _preset(**changes):
@@ -149,7 +162,7 @@ class Explorer(param.Parameterized):
     figure = param.Selector(default=CUSTOM,
                             objects=[CUSTOM, *FIGURE_PRESETS],
                             doc="Preset reproducing a figure of the paper.")
-    view = param.Selector(default=DEFAULTS["view"], objects=list(VIEWS),
+    view = param.Selector(default=DEFAULTS["view"], objects=list(VIEW_NAMES),
                           doc="The visible view (tab).")
 
     orientation = param.Selector(default=DEFAULTS["orientation"],
@@ -239,8 +252,21 @@ class Explorer(param.Parameterized):
     def _on_controls(self, *events):
         if not self._applying and self.figure != CUSTOM:
             self.figure = CUSTOM
-        if any(e.name.startswith("amp") or e.name == "width" for e in events):
+        names = {e.name for e in events}
+        load_set = any(n.startswith("amp") or n == "width" for n in names)
+        if "orientation" in names and not load_set and not self._applying:
+            self._follow_star()
+        elif load_set:
             self._label_load()
+
+    def _follow_star(self):
+        """The paper's load of the new star, if a paper load was applied
+        (amplitudes are kept by direction index otherwise: a horizontal
+        load under the vertical star would be another, asymmetric load)."""
+        paper = STAR_LOADS.get(self.orientation)
+        if paper is not None and self.load not in (CUSTOM, paper) \
+                and not self.load.startswith(self.orientation):
+            self.load = paper
 
     def _label_load(self):
         current = {n: self.amplitudes_all[n] for n in range(6)}
