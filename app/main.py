@@ -25,7 +25,6 @@ from app.views import build, sync_url  # noqa: E402
 pn.extension(notifications=False)
 
 state = Explorer()
-if pn.state.location is not None:
-    sync_url(state, pn.state.location)
+sync_url(state)   # from the request: not pn.state.location (see sync_url)
 template, scene = build(state)
 template.servable(title="dfcn explorer")

@@ -560,7 +560,10 @@ def compute_part(controls, name, progress=None):
 # -- the parts ------------------------------------------------------------
 def _compute_fixed(scene):
     star, fp, kw = scene.fixed()
-    ro = {"star": f"{star.name}",
+    phi = scene.state.phi_deg
+    name = f"rotated, φ = {_fmt(phi, 4).replace('-', '−')}°" \
+        if scene.state.orientation == "rotated" else star.name
+    ro = {"star": name,
           "P0..P5": ", ".join(_fmt(v, 5) for v in fp.P),
           "anisotropy A, tilt α": f"{_fmt(fp.anisotropy, 5)}, "
                                   f"{_fmt(math.degrees(fp.tilt), 5)}°"}

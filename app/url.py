@@ -29,11 +29,12 @@ import urllib.parse
 
 import param
 from bokeh.models import ColumnDataSource, CustomJS
+from panel.io.location import Location
 
 from .state import (CONTROLS, CUSTOM, DEFAULTS, FIGURE_PRESETS, RANGES,
                     Explorer)
 
-__all__ = ["decode", "encode", "apply", "UrlSync", "SLIDERS", "DRAG_S"]
+__all__ = ["decode", "encode", "apply", "UrlSync", "InertLocation", "SLIDERS", "DRAG_S"]
 
 #: Controls on sliders: their changes during a drag replace the entry.
 SLIDERS = frozenset({"phi_deg", "p", "tilt_deg", "z", "width", "map_depth",
@@ -42,7 +43,7 @@ SLIDERS = frozenset({"phi_deg", "p", "tilt_deg", "z", "width", "map_depth",
 DRAG_S = 2.0
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,4})?")
-_MAX_QUERY = 4000
+_MAX_QUERY = 16000
 
 
 def _short(text, n=24):
@@ -141,6 +142,21 @@ def apply(state, values, *, reset=False):
         state.param.update(figure=CUSTOM, **{**DEFAULTS, **values})
     else:
         state.param.update(**values)
+
+
+class InertLocation(Location):
+    """Panel's ``Location`` that never parses the query.
+
+    Panel's templates embed a Location model; Panel's own query parser
+    turns digit strings into Python ints (a value of more than 4300 digits
+    raises) each time the browser reports its URL.  The explorer does not
+    use ``Location.sync`` (:class:`UrlSync` owns the address bar), so the
+    hook is a no-op here.  ``Location._update_synced`` is a Panel internal,
+    pinned by ``tests/test_app_model.py::test_panel_location_internals``.
+    """
+
+    def _update_synced(self, event=None):
+        pass
 
 
 _PUSH_JS = """

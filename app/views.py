@@ -24,6 +24,7 @@ import html
 import io
 import math
 import threading
+import urllib.parse
 
 import panel as pn
 from bokeh.models import ColumnDataSource, CustomJSTickFormatter, Div, Title
@@ -33,7 +34,7 @@ from panel.io.state import set_curdoc
 from . import work
 from .scene import PARTS, VIEWS, Scene, star_of
 from .state import RANGES, Explorer
-from .url import UrlSync
+from .url import InertLocation, UrlSync, encode
 
 __all__ = ["build", "sync_url", "LiveSlider"]
 
@@ -100,7 +101,9 @@ class _LogLink:
             return
         self._busy = True
         try:
-            v = self.offset + 10.0 ** event.new
+            # 12 digits: the slider's log step is far coarser, and the URL
+            # reads z=5.0, not z=5.000000000000001.
+            v = float(f"{self.offset + 10.0 ** event.new:.12g}")
             lo, hi = RANGES[self.pname]
             setattr(self.state, self.pname, min(max(v, lo), hi))
         finally:
@@ -161,19 +164,33 @@ class _NumberLink:
             self._set_widget(event.new)
 
 
-def sync_url(state, location):
+def sync_url(state, location=None):
     """Keep the scene in the address bar (see :mod:`app.url`).
 
     Applies the URL's valid values to the state at once (call this before
     :func:`build`, i.e. before anything is computed); refused values are
     shown on the page by :func:`build` and dropped from the address bar.
-    Returns the :class:`app.url.UrlSync` (also kept as ``state.url_sync``).
+    The query is read from the session's HTTP request, not through
+    ``pn.state.location`` (Panel's own parser turns digit strings into
+    Python ints and fails on a value of more than 4300 digits);
+    ``location`` (anything with a ``search``) overrides it.  Returns the
+    :class:`app.url.UrlSync` (also kept as ``state.url_sync``).
     """
     doc = pn.state.curdoc
-    search = getattr(location, "search", "") or ""
-    sync = UrlSync(state, doc if doc is not None and doc.session_context
-                   else None, search)
+    ctx = doc.session_context if doc is not None else None
+    if location is not None:
+        search = getattr(location, "search", "") or ""
+    elif ctx is not None and ctx.request is not None:
+        query = urllib.parse.urlsplit(ctx.request.uri or "").query
+        search = f"?{query}" if query else ""
+    else:
+        search = ""
+    sync = UrlSync(state, doc if ctx is not None else None, search)
     state.url_sync = sync
+    if ctx is not None:
+        # The template embeds a Location model: give it one that never
+        # parses the query (see app.url.InertLocation).
+        pn.state._locations[doc] = InertLocation(search=encode(state))
     return sync
 
 

@@ -23,8 +23,8 @@ pytestmark = pytest.mark.browser
 sync_api = pytest.importorskip("playwright.sync_api")
 
 from app._driver import ROOT, launch, open_app, serve  # noqa: E402
-from app.scene import PARTS  # noqa: E402
-from app.state import FIGURE_PRESETS, VIEWS  # noqa: E402
+from app.scene import PARTS, VIEWS  # noqa: E402
+from app.state import FIGURE_PRESETS  # noqa: E402
 
 VIEW_INDEX = {v: i for i, v in enumerate(VIEWS)}
 WATCHED = sorted({s for p in PARTS.values() for s in p.sources})
@@ -206,11 +206,12 @@ def test_url_with_state_reopens_it(server, browser):
         # A change lands in the page's URL, and that URL reopens the scene.
         _set(pg, _slider("depth z"), "value", _log10(7.0))
         _show(pg, "response")
+        # (the response view is the default: the URL leaves it out)
         pg.wait_for_function("() => /[?&]z=7\\.0(&|$)/.test(window.location.search)"
-                             " && /view=response/.test(window.location.search)",
+                             " && !/view=/.test(window.location.search)",
                              timeout=10_000)
         here = pg.evaluate("() => window.location.href")
-        assert re.search(r"[?&]z=7\.0(&|$)", here) and "view=response" in here
+        assert re.search(r"[?&]z=7\.0(&|$)", here)
         data = pg.evaluate("() => Array.from(dfcn.source('response').data.szz)")
         pg2, errors2 = open_app(browser, here)
         data2 = pg2.evaluate("() => Array.from(dfcn.source('response').data.szz)")
@@ -223,13 +224,13 @@ def test_url_with_state_reopens_it(server, browser):
 
 def test_rejected_input_shows_a_message_and_session_lives(server, browser):
     url, _ = server
-    pg, errors = open_app(browser, url + "?view=response&p=0.5")
+    pg, errors = open_app(browser, url + "?view=response&amp0=0&amp1=0")
     try:
         alert = pg.get_by_text(re.compile("Outside the model"))
         alert.first.wait_for(timeout=30_000)
-        assert re.search(r"\bp\b", alert.first.text_content())
+        assert "nonzero" in alert.first.text_content()
         assert pg.evaluate("() => dfcn.source('response').data.x.length") == 0
-        _set(pg, _slider("fixed point p"), "value", _log10(2.0))
+        _set(pg, "dfcn.find('Spinner', 'amplitude of P0')", "value", 1.0)
         assert pg.evaluate("() => dfcn.source('response').data.x.length") > 0
         assert errors == []
     finally:

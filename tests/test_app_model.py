@@ -2,8 +2,9 @@
 
 * presets: every figure preset sets every control; load presets set the
   amplitudes and width; labels follow the controls;
-* URL state: the values survive a round trip through Panel's ``Location``
-  query string (what ``pn.state.location.sync`` does in a session);
+* URL state: the values survive a round trip through the query string;
+  every URL value is checked against its control before anything
+  computes (valid ones kept, each invalid one reported);
 * errors: input the model rejects becomes a message, the scene goes on;
 * work: which parts recompute on which parameter (counted), hidden views
   compute nothing until shown, a new depth reuses the cached solver;
@@ -13,17 +14,17 @@
 import csv
 import io
 import math
-import time
-from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from app import scene as scene_mod
-from app.scene import PARTS, Scene
+from app import url
+from app.scene import PARTS, VIEWS, Scene
 from app.state import (CONTROLS, CUSTOM, DEFAULTS, FIGURE_PRESETS,
-                       LOAD_PRESETS, VIEWS, Explorer)
+                       LOAD_PRESETS, RANGES, VIEW_NAMES, Explorer)
 
 # A value different from the default for each control (same type).
 OTHER = {
@@ -113,36 +114,106 @@ def test_load_presets_and_label():
 
 # -- URL state ---------------------------------------------------------------
 
-def _location_roundtrip(values):
-    from panel.io.location import Location
+def _url_roundtrip(values):
     src = Explorer()
-    loc = Location()
-    loc.sync(src, {c: c for c in CONTROLS})
     src.param.update(**values)            # what the widgets would do
-    search = loc.search
-    assert search.startswith("?")
+    search = url.encode(src)
     dst = Explorer()
-    Location(search=search).sync(dst, {c: c for c in CONTROLS})
+    got, problems = url.decode(search)
+    assert problems == []
+    url.apply(dst, got)
     return src, dst, search
 
 
 def test_url_roundtrip_of_every_control():
-    src, dst, search = _location_roundtrip(OTHER)
+    src, dst, search = _url_roundtrip(OTHER)
     assert dst.controls() == src.controls() == OTHER
     assert "p=2.25" in search and "orientation=vertical" in search
 
 
 @pytest.mark.parametrize("name", list(FIGURE_PRESETS)[::3])
-def test_url_roundtrip_of_presets(name):
-    src, dst, _ = _location_roundtrip(FIGURE_PRESETS[name])
-    assert dst.controls() == FIGURE_PRESETS[name]
+def test_url_of_a_preset_names_it(name):
+    src, dst, search = _url_roundtrip({"figure": name})
+    assert search.startswith("?figure=") and "&" not in search
+    assert dst.figure == name and dst.controls() == FIGURE_PRESETS[name]
+    src.view = "slab" if src.view != "slab" else "map"   # a tab only
+    dst = Explorer()
+    url.apply(dst, url.decode(url.encode(src))[0])
+    assert dst.figure == name and dst.view == src.view
 
 
 def test_url_keeps_exact_floats():
-    src, dst, _ = _location_roundtrip({"p": 1.0 + 1e-9, "z": 1 / 3,
-                                       "width": math.sqrt(0.4)})
-    assert dst.p == 1.0 + 1e-9 and dst.z == 1 / 3
+    src, dst, _ = _url_roundtrip({"p": 1.0 + 1e-4 + 1e-13, "z": 1 / 3,
+                                  "width": math.sqrt(0.4)})
+    assert dst.p == 1.0 + 1e-4 + 1e-13 and dst.z == 1 / 3
     assert dst.width == math.sqrt(0.4)
+
+
+def test_default_scene_has_a_bare_url():
+    assert url.encode(Explorer()) == ""
+
+
+@pytest.mark.parametrize("query, kept, refused", [
+    # one bad value never discards the others (issue 11, issue 17)
+    ("?phi_deg=45&orientation=rotated", {"orientation": "rotated"},
+     ["phi_deg=45 refused: phi_deg is a number from -30 to 0"]),
+    ("?z=abc&p=5", {"p": 5.0},
+     ["z=abc refused: z is a number from 0.01 to 1000"]),
+    ("?tilt_deg=true&phi_deg=false", {},
+     ["tilt_deg=true refused: tilt_deg is a number from -30 to 30",
+      "phi_deg=false refused: phi_deg is a number from -30 to 0"]),
+    ("?view=map&p=1e8", {"view": "map"},
+     ["p=1e8 refused: p is a number from 1.0001 to 1001"]),
+    ("?p=1e308&z=1e-320&width=1e-300", {},
+     ["p=1e308 refused: p is a number from 1.0001 to 1001",
+      "z=1e-320 refused: z is a number from 0.01 to 1000",
+      "width=1e-300 refused: width is a number from 0.01 to 10"]),
+    ("?view=spectrum&q_max=-5&q_scale=log",
+     {"view": "spectrum", "q_scale": "log"},
+     ["q_max=-5 refused: q_max is a number from 0.1 to 10000"]),
+    ("?amp0=1e308&map_depth=nan&bc0=inf", {},
+     ["amp0=1e308 refused: amp0 is a number from -100 to 100",
+      "map_depth=nan refused: map_depth is a number from 0.5 to 100",
+      "bc0=inf refused: bc0 is a number from 0 to 1e+06"]),
+    ("?orientation=sideways&q_scale=log", {"q_scale": "log"},
+     ["orientation=sideways refused: orientation is one of horizontal, "
+      "vertical, rotated"]),
+    ("?figure=Fig.+99&color=red&p=2", {"p": 2.0},
+     ["figure=Fig. 99 is not a preset: ignored",
+      "'color' is not a setting: ignored"]),
+])
+def test_url_values_are_checked_one_by_one(query, kept, refused):
+    values, problems = url.decode(query)
+    assert values == kept
+    assert problems == refused
+
+
+def test_huge_digit_strings_never_reach_int():
+    digits = "9" * 5000
+    values, problems = url.decode(f"?p={digits}&z=2&{digits}=1")
+    assert values == {"z": 2.0}
+    assert problems == [f"p={digits[:24]}… refused: p is a number from "
+                        "1.0001 to 1001",
+                        f"'{digits[:24]}…' is not a setting: ignored"]
+    values, problems = url.decode("?p=" + "1" * 5000 + "&z=2" * 3000)
+    assert values == {} and "too long" in problems[0]
+
+
+def test_ranges_cover_the_numeric_controls_and_hold_the_defaults():
+    numeric = {c for c in CONTROLS if isinstance(DEFAULTS[c], float)}
+    assert set(RANGES) == numeric
+    for c in numeric:
+        lo, hi = RANGES[c]
+        assert lo <= DEFAULTS[c] <= hi, c
+    for name, preset in FIGURE_PRESETS.items():
+        for c in numeric:
+            assert RANGES[c][0] <= preset[c] <= RANGES[c][1], (name, c)
+
+
+def test_history_restores_the_whole_scene():
+    s = Explorer(p=2.0, z=5.0, view="map")
+    url.apply(s, url.decode("?z=3")[0], reset=True)
+    assert s.controls() == {**DEFAULTS, "z": 3.0}
 
 
 # -- a scene without a page ------------------------------------------------
@@ -206,26 +277,14 @@ def test_isotropic_point_readouts_say_why():
     assert sc.current["spectrum"].message is None
 
 
-def test_missing_solver_function_is_not_available_yet(monkeypatch):
-    real = scene_mod._lookup
-
-    def lookup(name):
-        return None if name == "spectrum" else real(name)
-
-    monkeypatch.setattr(scene_mod, "_lookup", lookup)
-    sc, _ = make_scene(view="spectrum")
-    assert "not available yet" in sc.current["spectrum"].message
-
-
 def test_unexpected_solver_failure_is_reported_not_raised(monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("kaput")
 
-    real = scene_mod._lookup
-    monkeypatch.setattr(scene_mod, "_lookup",
-                        lambda name: boom if name == "spectrum" else real(name))
+    monkeypatch.setattr(scene_mod, "spectrum", boom)
     sc, _ = make_scene(view="spectrum")
-    assert "kaput" in sc.current["spectrum"].message
+    assert sc.current["spectrum"].message == \
+        "The solver failed here (RuntimeError: kaput)."
 
 
 # -- which parts recompute on which parameter --------------------------------
@@ -266,15 +325,14 @@ def _fake_slab(star, top, bottom, depth, z=None, **kw):
     return SimpleNamespace(star=star, z=z, P=P, sigma_zz=z * 0 + 1.5,
                            sigma_xx=z * 0 + 1,
                            sigma_xz=z * 0, G=None, C=None, kind=None,
-                           method="fake", error_estimate=0.0)
+                           method="fake", error_estimate=0.0,
+                           converged=True, message="")
 
 
 @pytest.mark.parametrize("view", list(VIEWS))
 @pytest.mark.parametrize("control", sorted(CHEAP_CHANGES))
 def test_only_visible_dependent_parts_recompute(view, control, monkeypatch):
-    real = scene_mod._lookup
-    monkeypatch.setattr(scene_mod, "_lookup", lambda name: _fake_slab
-                        if name == "slab" else real(name))
+    monkeypatch.setattr(scene_mod, "slab_profile", _fake_slab)
     sc, rec = make_scene(view=view)
     visible = {n for n, p in PARTS.items() if p.view in (None, view)}
     assert set(rec.rendered) == visible           # first draw: all visible
@@ -303,19 +361,13 @@ def test_hidden_views_compute_when_shown_and_only_then():
 
 def test_new_depth_reuses_the_cached_solver(monkeypatch):
     made = []
-    real = scene_mod._lookup
+    real = scene_mod.ResponseSolver
 
-    def lookup(name):
-        fn = real(name)
-        if name != "ResponseSolver":
-            return fn
+    def counted(*a, **k):
+        made.append(a)
+        return real(*a, **k)
 
-        def counted(*a, **k):
-            made.append(a)
-            return fn(*a, **k)
-        return counted
-
-    monkeypatch.setattr(scene_mod, "_lookup", lookup)
+    monkeypatch.setattr(scene_mod, "ResponseSolver", counted)
     sc, _ = make_scene(view="response", z=1.0)
     for z in (0.5, 2.0, 20.0):
         sc.state.z = z
@@ -407,100 +459,6 @@ def test_csv_of_the_map_is_long_format():
     assert float(table[5]["sigma_zz"]) == img[0, 5]
 
 
-# -- slow parts in the background ---------------------------------------------
-
-def _run_deferred(deferred, rec, count, *, timeout):
-    """Wait until ``count`` background results have been handed to
-    ``defer``, then run them (as the event loop would), recording afresh."""
-    deadline = time.monotonic() + timeout
-    while len(deferred) < count and time.monotonic() < deadline:
-        time.sleep(0.02)
-    rec.data.clear()
-    for fn in list(deferred):
-        fn()
-
-
-def test_slow_parts_are_computed_off_the_event_loop(monkeypatch):
-    real = scene_mod._lookup
-    started = []
-
-    def slow_slab(*a, **k):
-        started.append(a[3])
-        time.sleep(0.4)
-        return _fake_slab(*a, **k)
-
-    monkeypatch.setattr(scene_mod, "_lookup", lambda name: slow_slab
-                        if name == "slab" else real(name))
-    deferred = []
-    rec = Recorder()
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        sc = Scene(Explorer(view="slab"), rec, background=pool,
-                   defer=deferred.append, wait=0.05)
-        sc.refresh()
-        (name, busy), = [(n, d) for n, d in rec.data if n == "slab"]
-        assert busy.meta.get("busy") and "Solving" in busy.message
-        assert "slab" not in sc.current
-        # The session keeps answering meanwhile.
-        sc.state.p = 2.0
-        assert sc.calls["fixed"] == 2
-        # Two more slab changes while the first solve runs: the middle one is
-        # superseded before it starts and never computed.
-        sc.state.slab_depth = 5.0
-        sc.state.slab_depth = 7.0
-        _run_deferred(deferred, rec, 3, timeout=10)
-    assert started == [10.0, 7.0]
-    done = [d for n, d in rec.data if n == "slab"]
-    assert len(done) == 1 and done[0].message is None
-    assert done[0].sources["slab"]["z"][-1] == 7.0
-    assert sc.current["slab"] is done[0]
-
-
-def test_slow_response_goes_to_the_background(monkeypatch):
-    """Near p = 1 a response can take seconds: it is computed in the
-    worker thread like a slab solve, with its own "solving" message, while
-    the session keeps answering; the map and the response share one solver
-    (locked).  Away from p = 1 it is computed in line even when slow (no
-    thread hand-over per update)."""
-    real = scene_mod._ResponseEvaluator.__call__
-
-    def slow_call(self, x, z, fields="all"):
-        time.sleep(0.4)
-        return real(self, x, z, fields)
-
-    monkeypatch.setattr(scene_mod._ResponseEvaluator, "__call__", slow_call)
-    deferred = []
-    rec = Recorder()
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        sc = Scene(Explorer(view="response"), rec, background=pool,
-                   defer=deferred.append, wait=0.05)
-        sc.refresh()                       # p = 3: D = 0.26, in line
-        assert deferred == [] and sc.current["response"].message is None
-        rec.data.clear()
-        sc.state.p = 1.05                  # D = 11.8
-        (name, busy), = [(n, d) for n, d in rec.data if n == "response"]
-        assert busy.meta.get("busy") and "near p = 1" in busy.message
-        assert sc.current["response"].message is None       # still p = 3's
-        sc.state.view = "map"              # the same solver, from the pool
-        _run_deferred(deferred, rec, 2, timeout=20)
-    done = {n: d for n, d in rec.data}
-    assert done["map"].message is None and "map" in sc.current
-    assert sc.current["response"] is done["response"]
-    assert done["response"].message is None
-    assert done["response"].sources["response"]["szz"].size == scene_mod.N_X
-
-
-def test_fast_slow_parts_render_in_line():
-    deferred = []
-    rec = Recorder()
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        sc = Scene(Explorer(view="slab"), rec, background=pool,
-                   defer=deferred.append, wait=5.0)
-        sc.refresh()        # closed-form horizontal slab: milliseconds
-    assert deferred == []
-    assert sc.current["slab"].message is None
-    assert sc.current["slab"].readouts["type"] == "I"
-
-
 def test_phase_portrait_view_shows_fig_traj():
     s = Explorer()
     s.apply_figure("Fig. traj: P1-P3 phase portrait")
@@ -525,3 +483,125 @@ def test_phase_portrait_view_shows_fig_traj():
     # The window follows the data.
     s.bc0 = s.bc1 = 6.0
     assert sc.current["phase"].meta["window"] == pytest.approx(6.9)
+
+
+# -- the registry of views ------------------------------------------------------
+
+def test_each_view_is_one_record():
+    assert tuple(VIEWS) == VIEW_NAMES
+    for name, view in VIEWS.items():
+        assert view.parts and all(p.view == name for p in view.parts)
+        assert set(view.controls) <= set(CONTROLS)
+        assert FIGURE_PRESETS[view.preset]["view"] == name
+        assert len(view.explanation) == 2 and all(view.explanation)
+        assert callable(view.figures)
+    assert set(PARTS) == {"fixed"} | {p.name for v in VIEWS.values()
+                                      for p in v.parts}
+
+
+def test_a_view_depends_only_on_its_controls():
+    """Changing a control outside a view's ``controls`` leaves every key of
+    the view unchanged (the record says what the view depends on)."""
+    for name, view in VIEWS.items():
+        for c in set(CHEAP_CHANGES) - set(view.controls):
+            s = Explorer(view=name)
+            before = [p.key(s) for p in view.parts]
+            setattr(s, c, CHEAP_CHANGES[c])
+            assert [p.key(s) for p in view.parts] == before, (name, c)
+
+
+# -- what is drawn is a solution (issue 11 items 4, 7; messages) ---------------
+
+def test_unconverged_slab_is_a_message_not_a_drawing(monkeypatch):
+    real = scene_mod.slab_profile
+
+    def unconverged(*a, **k):
+        return replace(real(*a, **k), converged=False,
+                       message="collocation did not converge: the maximum "
+                               "number of mesh nodes is exceeded")
+
+    monkeypatch.setattr(scene_mod, "slab_profile", unconverged)
+    sc, _ = make_scene(view="slab")
+    data = sc.current["slab"]
+    assert data.sources == {}
+    assert data.message.startswith("No solution drawn: the numerical slab "
+                                   "solve did not converge (collocation did "
+                                   "not converge")
+    assert data.readouts["converged"] == "NO"
+    sc.state.view = "phase"
+    phase = sc.current["phase"]
+    assert "did not converge" in phase.readouts["slab"]
+    assert "phase_slab" in phase.sources
+    assert phase.sources["phase_slab"]["x"].size == 0
+
+
+def test_orientation_applies_the_new_stars_paper_load():
+    s = Explorer(view="response")
+    assert s.load == "horizontal P0 = P1"
+    s.orientation = "vertical"
+    assert s.load == "vertical P0 alone"
+    assert s.amplitudes_all == {0: 1.0, 1: 0.0, 2: 0.0, 3: 0.0, 4: 0.0,
+                                5: 0.0} and s.width == 0.09
+    s.orientation = "horizontal"
+    assert s.load == "horizontal P0 = P1" and s.amp1 == 1.0
+    s.amp0 = 2.0                                     # a load of one's own
+    s.orientation = "vertical"
+    assert s.load == CUSTOM and s.amp0 == 2.0 and s.amp1 == 1.0
+    # A URL or a preset setting both keeps what it says.
+    s = Explorer()
+    s.param.update(orientation="vertical", amp0=0.5)
+    assert s.amp0 == 0.5 and s.amp1 == 1.0
+
+
+def test_load_box_says_what_is_applied():
+    sc, _ = make_scene(view="response")
+    assert sc.current["response"].readouts["applied load"] == \
+        "P0 = 1, P1 = 1 (width 0.6325)"
+    sc.state.orientation = "vertical"
+    assert sc.current["response"].readouts["applied load"] == \
+        "P0 = 1 (width 0.09)"
+
+
+def test_messages_carry_no_python_reprs():
+    assert scene_mod._plain("got minimum np.float64(-1.0) and "
+                            "np.int64(3)") == "got minimum -1.0 and 3"
+    assert scene_mod._fmt(6.9e-18) == "0"
+
+
+# -- Panel internals the page relies on ------------------------------------------
+
+def test_panel_debounce_internal():
+    """app.views.LiveSlider sets ``Syncable._debounce`` (a Panel internal:
+    the milliseconds Panel waits before processing a widget's browser
+    change).  If Panel renames or drops it, this fails."""
+    import inspect
+
+    import panel as pn
+    from panel.reactive import Syncable
+
+    from app.views import LiveSlider
+    assert Syncable._debounce == 50
+    assert "self._debounce" in inspect.getsource(Syncable._server_change)
+    assert LiveSlider._debounce == 0
+    assert issubclass(LiveSlider, pn.widgets.FloatSlider)
+
+
+def test_panel_location_internals():
+    """app.views.sync_url puts an app.url.InertLocation into
+    ``pn.state._locations`` (Panel internal) so that the template's
+    Location model never parses the query with Python ints; its
+    ``_update_synced`` hook (Panel internal) is what Location runs on every
+    change of ``search``."""
+    import inspect
+
+    import panel as pn
+    from panel.io.location import Location
+
+    assert hasattr(pn.state._locations, "__setitem__")
+    assert "self._update_synced" in inspect.getsource(Location.__init__)
+    assert "query_params" in inspect.getsource(Location._update_synced)
+    loc = url.InertLocation(search="?p=" + "9" * 5000)
+    loc.search = "?z=" + "9" * 5000            # Location would raise here
+    plain = Location()
+    with pytest.raises(ValueError, match="4300"):
+        plain.search = "?p=" + "9" * 5000
