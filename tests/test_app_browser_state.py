@@ -34,7 +34,10 @@ HVCONTOUR = next(k for k in FIGURE_PRESETS if "hvcontour" in k)
 
 @pytest.fixture(scope="module")
 def server():
-    with serve() as (url, proc):
+    # Bokeh destroys a session some time after its tab closed (defaults:
+    # 15 s unused, checked every 17 s); here within about a second.
+    with serve(extra=("--unused-session-lifetime", "500",
+                      "--check-unused-sessions", "500")) as (url, proc):
         yield url, proc
         log = proc.log_path.read_text(errors="replace")
     assert "Traceback" not in log and "AttributeError" not in log, log[-4000:]
@@ -46,6 +49,13 @@ def browser():
         b = launch(pw)
         yield b
         b.close()
+
+
+def _app_errors(errors):
+    """Console errors other than Panel's CDN stylesheets failing offline
+    (the server branch serves every resource locally and tests the
+    network log)."""
+    return [e for e in errors if "ERR_NAME_NOT_RESOLVED" not in e]
 
 
 def _search(page):
@@ -136,7 +146,7 @@ def test_address_bar_follows_each_change_unprompted(server, browser):
             f"dfcn.find('CustomSelect', 'Preset').value == {HVCONTOUR!r}",
             timeout=30_000)
         pg2.close()
-        assert errors == [] and errors2 == []
+        assert _app_errors(errors + errors2) == []
     finally:
         pg.close()
 
@@ -166,7 +176,7 @@ def test_history_back_and_forward_restore_the_scene(server, browser):
         pg.wait_for_function(f"() => {RADIO.format(0)}.active == 1",
                              timeout=10_000)
         pg.get_by_text("star: vertical").wait_for(timeout=10_000)
-        assert errors == []
+        assert _app_errors(errors) == []
     finally:
         pg.close()
 
@@ -191,7 +201,7 @@ def test_bad_url_values_are_reported_and_dropped(server, browser):
         assert pg.evaluate(f"() => {SLIDER.format('fixed point p')}.value") \
             == pytest.approx(math.log10(2.0))
         pg.get_by_text("star: rotated, φ = −15°").wait_for(timeout=10_000)
-        assert errors == []
+        assert _app_errors(errors) == []
     finally:
         pg.close()
 
@@ -215,7 +225,7 @@ def test_slow_solve_has_cancel_and_stops_with_its_tab(server, browser):
         _set(pg, "dfcn.find('Spinner', 'P0 at z = 0')", "value", 500000)
         pg.get_by_text(re.compile("Solving")).wait_for(timeout=30_000)
         assert _wait(lambda: len(_jobs(proc)) == 1)
-        assert errors == []
+        assert _app_errors(errors) == []
     finally:
         pg.close()
     assert _wait(lambda: _jobs(proc) == [], timeout=20)
@@ -234,7 +244,7 @@ def test_closed_form_slab_never_waits_behind_a_numerical_one(server, browser):
         assert time.monotonic() - t0 < 10
         pg.get_by_text("type: I").wait_for(timeout=10_000)
         assert not pg.get_by_text(re.compile("Solving")).is_visible()
-        assert errors == []
+        assert _app_errors(errors) == []
     finally:
         pg.close()
 
@@ -250,6 +260,6 @@ def test_empty_number_field_is_a_message(server, browser):
         pg.wait_for_function(
             "() => dfcn.find('Spinner', 'amplitude of P0').value == 1",
             timeout=10_000)
-        assert errors == []
+        assert _app_errors(errors) == []
     finally:
         pg.close()
