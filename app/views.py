@@ -24,6 +24,7 @@ import html
 import io
 import math
 import threading
+import time
 import urllib.parse
 
 import panel as pn
@@ -50,19 +51,26 @@ _OfflineFast = type("Fast", (pn.theme.Fast,), {
 
 
 class LiveSlider(pn.widgets.FloatSlider):
-    """A float slider whose drags reach the server without Panel's 50 ms
-    wait.
+    """A float slider that answers the first step of a drag at once.
 
     Panel collects a widget's browser changes for ``Syncable._debounce``
     (50 ms) before processing them; changes arriving meanwhile replace the
-    pending value, so the last value is never lost.  Here the wait is one
-    event-loop tick: the value still coalesces (a change arriving while the
-    previous one is processed replaces it), so a drag cannot queue more
-    work than the server does.  ``_debounce`` is a Panel internal (pinned by
+    pending value, so the last value is never lost.  Here the wait is
+    leading-edge: a change after a quiet spell (``quiet_s``) is processed
+    on the next tick, and changes that follow it within ``quiet_s`` wait the
+    usual 50 ms and coalesce, so a fast drag cannot queue a solve per
+    mouse move.  ``_debounce`` is a Panel internal (pinned by
     ``tests/test_app_model.py::test_panel_debounce_internal``).
     """
 
-    _debounce = 0
+    quiet_s = 0.1
+
+    @property
+    def _debounce(self):
+        now = time.monotonic()
+        last = getattr(self, "_last_change", -math.inf)
+        self._last_change = now
+        return 0 if now - last > self.quiet_s else 50
 
 
 def _readout_html(readouts, sep="<br>"):

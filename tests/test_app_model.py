@@ -582,8 +582,12 @@ def test_panel_debounce_internal():
     from app.views import LiveSlider
     assert Syncable._debounce == 50
     assert "self._debounce" in inspect.getsource(Syncable._server_change)
-    assert LiveSlider._debounce == 0
     assert issubclass(LiveSlider, pn.widgets.FloatSlider)
+    s = LiveSlider(start=0, end=1)
+    assert s._debounce == 0            # first change after a quiet spell
+    assert s._debounce == 50           # the drag goes on: coalesce
+    s._last_change -= 1.0
+    assert s._debounce == 0
 
 
 def test_panel_location_internals():
