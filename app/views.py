@@ -458,7 +458,9 @@ def build(state=None, *, refresh=True):
     figs["phase"].plots[0].tags = keep
     template = pn.template.FastListTemplate(
         title="dfcn explorer: directed force chain networks",
-        sidebar=sidebar, main=[notice_w, header, tabs], sidebar_width=380,
+        sidebar=sidebar,
+        main=[pn.Column(notice_w, header, sizing_mode="stretch_width"), tabs],
+        sidebar_width=380,
         accent="#1f77b4", header_background="#1f77b4", design=_OfflineFast,
         # No busy spinner: it costs two extra messages per slider step.
         busy_indicator=None,

@@ -2,8 +2,8 @@
 
 In headless Chromium, in one run: the minimal Panel app with Panel's
 ``FloatSlider`` (``benchmarks/minimal_app.py``), the same app with the
-explorer's ``LiveSlider`` (``?live=1``, leading-edge debounce) and the explorer's depth
-slider in the response view.  A latency is measured in the page with
+explorer's ``LiveSlider`` (``?live=1``, leading-edge debounce) and the
+explorer's depth slider in the response view.  A latency is measured in the page with
 ``app._driver``'s ``timed()``: set the slider's model value and wait until
 the target ColumnDataSource changes.  A burst (20 values set 5 ms apart,
 like a fast drag) checks that the last value is what the page ends with.
@@ -77,7 +77,8 @@ def run(quick: bool) -> dict:
                          source)
             res[name] = {"median_ms": float(np.median(ms)),
                          "p95_ms": float(np.percentile(ms, 95)), "n": len(ms)}
-        page, title, source = pages["minimal, LiveSlider (leading-edge debounce)"]
+        page, title, source = pages[
+            "minimal, LiveSlider (leading-edge debounce)"]
         burst = [float(v) for v in np.linspace(1.0, 3.0, 20)]
         first, count = _burst(page, SLIDER.format(title), burst, source, "y")
         res["burst"] = {"last_value_shown": bool(

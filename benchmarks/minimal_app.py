@@ -3,8 +3,8 @@
 Served by ``benchmarks/app_latency.py`` (``panel serve
 benchmarks/minimal_app.py``) side by side with the explorer: a slider change
 replaces the line's ColumnDataSource data in place, like the explorer does.
-``?live=1`` uses the explorer's slider (``app.views.LiveSlider``, no 50 ms wait
-debounce after a quiet spell) instead of Panel's ``FloatSlider``.
+``?live=1`` uses the explorer's slider (``app.views.LiveSlider``: no 50 ms
+wait after a quiet spell) instead of Panel's ``FloatSlider``.
 """
 
 import numpy as np
