@@ -632,15 +632,17 @@ def _compute_response(scene):
     s = scene.state
     z = float(s.z)
     star, fp, kw = scene.fixed()
-    x = np.linspace(-scene.x_half(z), scene.x_half(z), N_X)
     ev = scene.solver()
-    r = ev(x, z)
+    x, r, note = _sampled_response(scene, ev, z)
     szz, sxx, sxz = (np.asarray(a).reshape(-1) for a in
                      (r.sigma_zz, r.sigma_xx, r.sigma_xz))
     fz, fx = ev.force_z, ev.force_x
     ro = {"applied load": _load_text(scene),
-          "error estimate": _fmt(float(np.max(r.error_estimate)), 3),
+          "error estimate": _fmt(float(np.max(r.error_estimate)), 3)
+          + " (largest over the points drawn)",
           "total force (Fz, Fx)": f"{_fmt(fz)}, {_fmt(fx)}"}
+    if note:
+        ro["window"] = note
     fl = asym = np.full_like(x, np.nan)
     if z > 0:
         fl = np.asarray(flamant(x, z, fz, force_x=fx)[0])
@@ -660,6 +662,76 @@ def _compute_response(scene):
         labels = ("x", "σ")
     return PartData(sources={"response": cols}, readouts=ro,
                     meta={"labels": labels})
+
+
+#: Points across each peak when the window's grid is too coarse for it.
+N_PEAK = 401
+#: The window ends where |sigma_zz| stays below this fraction of its peak.
+EXTENT_FRACTION = 1e-3
+
+
+def _sampled_response(scene, ev, z):
+    """x and the response evaluated there, resolving what is computed.
+
+    The window is :func:`response_support`'s; where the field's own extent
+    (|sigma_zz| above ``EXTENT_FRACTION`` of its peak) is far narrower (near
+    p = 1 the support is set by a faint slow tail) the window shrinks to
+    it, and says so.  Where the window's uniform grid is coarse for a peak
+    (deep: two narrow peaks at x = -c_+- z, Eq. kab) a fine uniform grid
+    across each peak is added: the solver evaluates uniform grids fast, so
+    the curve is a union of uniform pieces.  Returns ``(x, response, note)``.
+    """
+    xh = scene.x_half(z)
+    pieces = [np.linspace(-xh, xh, N_X)]
+    r = ev(pieces[0], z)
+    szz = np.abs(np.asarray(r.sigma_zz).reshape(-1))
+    note = ""
+    big = np.nonzero(szz >= EXTENT_FRACTION * szz.max())[0] \
+        if szz.max() > 0 else np.zeros(0, int)
+    if big.size:
+        ext = max(abs(pieces[0][big[0]]), abs(pieces[0][big[-1]]))
+        ext = max(1.5 * ext, 4.0 * abs(float(scene.state.width)), 2.0)
+        if ext < 0.25 * xh:
+            pieces = [np.linspace(-ext, ext, N_X)]
+            note = (f"|x| ≤ {_fmt(ext, 3)}: beyond it σzz stays below "
+                    f"{EXTENT_FRACTION:g} of its peak (a slow tail reaches "
+                    f"|x| ≈ {_fmt(xh, 3)})")
+            r = None
+    step = pieces[0][1] - pieces[0][0]
+    try:
+        (c_plus, c_minus), (D_plus, D_minus) = _lowq_cd(scene.low_q())
+    except ValueError:
+        centres = []
+    else:
+        w = abs(float(scene.state.width))
+        centres = [(-c_plus * z, math.sqrt(2 * abs(D_plus) * z) + w),
+                   (c_minus * z, math.sqrt(2 * abs(D_minus) * z) + w)]
+    for centre, width in centres:
+        if z > 0 and step > width / 10 and abs(centre) < xh:
+            pieces.append(np.linspace(centre - 6 * width, centre + 6 * width,
+                                      N_PEAK))
+    if len(pieces) == 1 and r is not None:
+        return pieces[0], r, note
+    parts = [ev(xp, z) for xp in pieces]
+    x = np.concatenate(pieces)
+    order = np.argsort(x, kind="stable")
+    keep = order[np.concatenate([[True], np.diff(x[order]) > 0])]
+    r = _Sampled(x[keep], *(np.concatenate(
+        [np.asarray(getattr(p, f)).reshape(-1) for p in parts])[keep]
+        for f in ("sigma_zz", "sigma_xx", "sigma_xz")),
+        max(float(np.max(p.error_estimate)) for p in parts))
+    return r.x, r, note
+
+
+@dataclass(frozen=True)
+class _Sampled:
+    """A response sampled on a union of uniform grids."""
+
+    x: np.ndarray
+    sigma_zz: np.ndarray
+    sigma_xx: np.ndarray
+    sigma_xz: np.ndarray
+    error_estimate: float
 
 
 def _compute_map(scene):

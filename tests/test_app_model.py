@@ -609,3 +609,31 @@ def test_panel_location_internals():
     plain = Location()
     with pytest.raises(ValueError, match="4300"):
         plain.search = "?p=" + "9" * 5000
+
+
+# -- the curve resolves what is computed (issue 11 item 6) --------------------------
+
+def test_deep_narrow_peaks_are_resolved_on_screen():
+    """p = 1001, z = 1000: two peaks 0.64 wide at x = -+c z, c = 1/sqrt(3),
+    in a window of +-722; a 1001-point grid drew sigma_zz = 0.62 for a
+    peak of 0.74 and the two-Gaussian form at 0.002 for 4.94."""
+    sc, _ = make_scene(view="response", p=1001.0, z=1000.0)
+    cols = sc.current["response"].sources["response"]
+    x, szz, asym = cols["x"], cols["szz"], cols["asym"]
+    assert np.all(np.diff(x) > 0)
+    c = 1 / math.sqrt(3)
+    fine = np.linspace(c * 1000 - 3, c * 1000 + 3, 2001)
+    peak = float(np.max(sc.solver()(fine, 1000.0).sigma_zz))
+    assert peak == pytest.approx(0.7415, abs=1e-3)
+    assert np.max(szz) == pytest.approx(peak, rel=1e-4)
+    fine_asym = np.max(sc.solver().asymptote(fine, 1000.0).sigma_zz)
+    assert np.nanmax(asym) == pytest.approx(fine_asym, rel=1e-4)
+    assert "largest over the points drawn" in \
+        sc.current["response"].readouts["error estimate"]
+
+
+def test_ordinary_response_keeps_one_uniform_grid():
+    sc, _ = make_scene(view="response", p=3.0, z=1.0)
+    x = sc.current["response"].sources["response"]["x"]
+    assert x.size == scene_mod.N_X
+    assert np.allclose(np.diff(x), x[1] - x[0])
