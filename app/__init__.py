@@ -2,13 +2,17 @@
 
 Modules
 -------
-state   the scene as a ``param.Parameterized`` (no Panel import), its
-        presets (one per figure of the paper) and the parameters each view
-        depends on
-scene   what each view shows, computed from the state with the public dfcn
-        API only (no physics here), and the controller that recomputes only
-        the visible views whose inputs changed
-views   the Bokeh figures, the Panel widgets and the page layout, built once
-        per session
-main    the entry point (``panel serve app``)
+state    the scene as a ``param.Parameterized`` (no Panel import), its
+         presets (one per figure of the paper) and the controls' ranges
+scene    the registry of views (one record each: title, parts, controls,
+         explanation, figures, preset), what each part shows, computed with
+         the public dfcn API, and the controller that recomputes only the
+         visible parts whose inputs changed
+figures  the Bokeh figures of each view
+work     slow solves in killable child processes: latest input wins, time
+         and memory budgets, cancel, progress, ``shutdown()``
+url      the scene in the address bar: validated decoding, encoding, the
+         history model (discrete changes push, drags replace, Back restores)
+views    the Panel widgets and the page layout, built once per session
+main     the entry point (``panel serve app``)
 """

@@ -201,6 +201,14 @@ def test_bad_url_values_are_reported_and_dropped(server, browser):
         assert pg.evaluate(f"() => {SLIDER.format('fixed point p')}.value") \
             == pytest.approx(math.log10(2.0))
         pg.get_by_text("star: rotated, φ = −15°").wait_for(timeout=10_000)
+        # An empty number field is a message too, and the value stays.
+        _set(pg, "dfcn.find('Spinner', 'amplitude of P0')", "value", None)
+        pg.get_by_text(re.compile("amplitude of P0: empty is not a number "
+                                  "from -100 to 100; kept 1")) \
+            .wait_for(timeout=10_000)
+        pg.wait_for_function(
+            "() => dfcn.find('Spinner', 'amplitude of P0').value == 1",
+            timeout=10_000)
         assert _app_errors(errors) == []
     finally:
         pg.close()
@@ -244,22 +252,6 @@ def test_closed_form_slab_never_waits_behind_a_numerical_one(server, browser):
         assert time.monotonic() - t0 < 10
         pg.get_by_text("type: I").wait_for(timeout=10_000)
         assert not pg.get_by_text(re.compile("Solving")).is_visible()
-        assert _app_errors(errors) == []
-    finally:
-        pg.close()
-
-
-def test_empty_number_field_is_a_message(server, browser):
-    url, _ = server
-    pg, errors = open_app(browser, url)
-    try:
-        _set(pg, "dfcn.find('Spinner', 'amplitude of P0')", "value", None)
-        pg.get_by_text(re.compile("amplitude of P0: empty is not a number "
-                                  "from -100 to 100; kept 1")) \
-            .wait_for(timeout=10_000)
-        pg.wait_for_function(
-            "() => dfcn.find('Spinner', 'amplitude of P0').value == 1",
-            timeout=10_000)
         assert _app_errors(errors) == []
     finally:
         pg.close()
