@@ -260,6 +260,14 @@ def _slow_response(scene):
     return ""
 
 
+def _slow_profile(scene):
+    """The response at one depth: slow only until its solver is cached (a
+    new depth then costs one evaluation from the solver's spectral data)."""
+    if scene.has_solver():
+        return ""
+    return _slow_response(scene)
+
+
 class _LRU:
     """A tiny per-session cache (bounded: memory must not grow with use)."""
 
@@ -415,7 +423,9 @@ class Scene:
         if self._keys.get(name) != key:
             return                              # superseded meanwhile
         if outcome.status == "done":
-            data = outcome.value
+            data, solvers = outcome.value
+            for k, ev in solvers.items():     # reused by the next depth
+                self._solvers.get(k, lambda ev=ev: ev)
         else:
             data = PartData(message=(
                 f"No solution drawn: the solve was {outcome.message}. "
@@ -487,6 +497,11 @@ class Scene:
         key = _fixed_key(s) + _load_key(s)
         return self._solvers.get(key, self._make_solver)
 
+    def has_solver(self):
+        """Whether the response solver of the current scene is cached."""
+        return _fixed_key(self.state) + _load_key(self.state) in \
+            self._solvers._d
+
     def _make_solver(self):
         star, fp, kw = self.fixed()
         return _ResponseEvaluator(star, dict(kw), self.load())
@@ -553,8 +568,14 @@ def _busy(why, fraction=None, message=""):
 
 
 def compute_part(controls, name, progress=None):
-    """Part ``name`` of the scene ``controls`` (run in a job's process)."""
-    return Scene(Explorer(**controls)).compute(name)
+    """Part ``name`` of the scene ``controls`` (run in a job's process).
+
+    Returns ``(PartData, solvers)``: the response solvers it built (keyed
+    as in the scene's cache) go back to the session, which reuses them.
+    """
+    scene = Scene(Explorer(**controls))
+    data = scene.compute(name)
+    return data, dict(scene._solvers._d)
 
 
 # -- the parts ------------------------------------------------------------
@@ -895,7 +916,7 @@ VIEWS = {v.name: v for v in (
                _compute_response,
                {"response": _cols("x", "szz", "sxx", "sxz", "flamant",
                                   "asym")},
-               slow=_slow_response, canvas_readouts=True),),
+               slow=_slow_profile, canvas_readouts=True),),
          controls=("orientation", "phi_deg", "p", "tilt_deg", "z",
                    *(f"amp{n}" for n in range(6)), "width",
                    "response_scale"),

@@ -236,3 +236,22 @@ def test_slow_part_result_arrives_through_the_loop_and_cancel_clears():
     assert "Cancelled" in sc.current["slab"].message
     assert sc.current["slab"].sources == {}
     assert set(PARTS["slab"].sources) == {"slab"}
+
+
+def test_slow_response_comes_back_with_its_solver_for_the_next_depth():
+    """Near p = 1 (D > 8) the first response runs in a job; its solver
+    comes back with the result, so the next depth is computed in line from
+    the solver's spectral data."""
+    loop = Loop()
+    state = Explorer(view="response", p=1.05)
+    sc = Scene(state, jobs=work.Jobs(), defer=loop)
+    sc.refresh()
+    assert sc.busy("response") and sc.calls["response"] == 0
+    assert loop.pump(lambda: "response" in sc.current)
+    first = sc.current["response"]
+    assert first.message is None and sc.has_solver()
+    state.z = 2.0
+    assert not sc.busy("response") and sc.calls["response"] == 1
+    assert sc.current["response"].message is None
+    state.p = 1.04                                   # a new solver: a job
+    assert sc.busy("response")
