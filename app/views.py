@@ -51,26 +51,31 @@ _OfflineFast = type("Fast", (pn.theme.Fast,), {
 
 
 class LiveSlider(pn.widgets.FloatSlider):
-    """A float slider that answers the first step of a drag at once.
+    """A float slider that answers a change at once when the server is idle.
 
     Panel collects a widget's browser changes for ``Syncable._debounce``
     (50 ms) before processing them; changes arriving meanwhile replace the
-    pending value, so the last value is never lost.  Here the wait is
-    leading-edge: a change after a quiet spell (``quiet_s``) is processed
-    on the next tick, and changes that follow it within ``quiet_s`` wait the
-    usual 50 ms and coalesce, so a fast drag cannot queue a solve per
-    mouse move.  ``_debounce`` is a Panel internal (pinned by
+    pending value, so the last value is never lost.  Here a change that
+    finds the slider's previous change processed more than ``idle_s`` ago
+    is processed on the next tick; changes that queued up while the server
+    was busy (they arrive right after it finished) wait the usual 50 ms and
+    coalesce, so a fast drag cannot queue a solve per mouse move.
+    ``_debounce`` and ``_change_event`` are Panel internals (pinned by
     ``tests/test_app_model.py::test_panel_debounce_internal``).
     """
 
-    quiet_s = 0.1
+    idle_s = 0.005
 
     @property
     def _debounce(self):
-        now = time.monotonic()
-        last = getattr(self, "_last_change", -math.inf)
-        self._last_change = now
-        return 0 if now - last > self.quiet_s else 50
+        idle = time.monotonic() - getattr(self, "_done", -math.inf)
+        return 0 if idle > self.idle_s else 50
+
+    def _change_event(self, doc):
+        try:
+            super()._change_event(doc)
+        finally:
+            self._done = time.monotonic()
 
 
 def _readout_html(readouts, sep="<br>"):

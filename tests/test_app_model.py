@@ -583,10 +583,14 @@ def test_panel_debounce_internal():
     assert Syncable._debounce == 50
     assert "self._debounce" in inspect.getsource(Syncable._server_change)
     assert issubclass(LiveSlider, pn.widgets.FloatSlider)
+    assert "def _change_event(self, doc" in inspect.getsource(Syncable)
+    assert "self._change_event(doc)" in \
+        inspect.getsource(Syncable._change_coroutine)
     s = LiveSlider(start=0, end=1)
-    assert s._debounce == 0            # first change after a quiet spell
-    assert s._debounce == 50           # the drag goes on: coalesce
-    s._last_change -= 1.0
+    assert s._debounce == 0            # idle: at once
+    s._change_event(None)              # a change was just processed
+    assert s._debounce == 50           # queued behind it: coalesce
+    s._done -= 1.0
     assert s._debounce == 0
 
 
