@@ -60,6 +60,11 @@ import dfcn  # noqa: E402
 from dfcn import Star  # noqa: E402
 
 OUT = HERE / "out"
+
+#: Benchmarks kept in modules of their own, ``benchmarks/bench_<name>.py``,
+#: each with ``run(quick) -> dict`` and ``report(res) -> str`` (a markdown
+#: section); run after the solver benchmarks above, in this order.
+SECTIONS = ("icosa_response",)
 APP_JSON = OUT / "app_latency.json"
 APP_SCRIPT = HERE / "app_latency.py"
 
@@ -811,6 +816,9 @@ def write_report(res, path, figure):
     else:
         L.append("`benchmarks/out/app_latency.json` not present in this run "
                  "(`--quick` never runs the app benchmark).")
+    for name in SECTIONS:
+        if res.get(name) is not None:
+            L += ["", importlib.import_module(f"bench_{name}").report(res[name])]
     L.append("")
     path.write_text("\n".join(L))
 
@@ -935,6 +943,10 @@ def main(argv=None):
                          ("response", lambda: bench_response(R, timer, args.quick))):
             t1 = time.perf_counter()
             res[name] = fn()
+            print(f"{name}: {time.perf_counter() - t1:.1f} s", flush=True)
+        for name in SECTIONS:
+            t1 = time.perf_counter()
+            res[name] = importlib.import_module(f"bench_{name}").run(args.quick)
             print(f"{name}: {time.perf_counter() - t1:.1f} s", flush=True)
     res["response_targets"] = response_targets(res["response"])
     res["app"] = None if args.quick else app_latency(run_it=args.app)
