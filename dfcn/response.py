@@ -120,6 +120,7 @@ import numpy as np
 from scipy import fft as sp_fft
 from scipy import special
 
+from . import _graded
 from ._checks import real_array, real_scalar
 from .fixed import FixedPoint, fixed_point
 from .linear import fourier_operator
@@ -138,6 +139,7 @@ _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth
 _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
 _CHUNK = 4_000_000       # complex entries of Q evaluated at once
 _FIELDS = ("all", "sigma_zz")   # what evaluate computes
+_D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
 
 
 # ---------------------------------------------------------------------------
@@ -334,16 +336,10 @@ def _fixed(star, p, anisotropy, tilt, *, check=True):
             raise ValueError("give p (> 1, P1 at the fixed point) or "
                              "anisotropy (> 0)")
         p = real_scalar("p", p, low=0.0, low_open=True,
-                        allowed="> 1 (P1 at the fixed point)")
-        if check and p == 1.0:
-            raise ValueError(
-                "p must be > 1; p = 1 is the isotropic fixed point, where the "
-                "diffusion constant D of the slow branches is infinite "
-                "(kappa ~ -|q|, no diffusive regime): no response is computed "
-                "there")
+                        allowed=">= 1 (P1 at the fixed point)")
         if check and p < 1.0:
             raise ValueError(
-                f"p must be > 1; got p = {p!r}: for p < 1 the upward chains "
+                f"p must be >= 1; got p = {p!r}: for p < 1 the upward chains "
                 "dominate and the slow branches grow with depth, so no "
                 "decaying response exists")
         fp = fixed_point(star, p)
@@ -351,9 +347,6 @@ def _fixed(star, p, anisotropy, tilt, *, check=True):
     if p is not None:
         raise ValueError("give either p or anisotropy (and tilt), not both")
     fp = fixed_point(star, anisotropy=anisotropy, tilt=tilt)
-    if check and fp.anisotropy == 0.0:
-        raise ValueError("anisotropy must be > 0: A = 0 is the isotropic "
-                         "fixed point (D infinite, see p = 1)")
     return check_conditioning(fp) if check else fp
 
 
@@ -480,15 +473,20 @@ class ResponseSolver:
         # Plain eig's absolute accuracy ~eps ||M|| in kappa costs a relative
         # ~z eps ||M|| in the field: polish only for the tightest tolerances.
         self._polish = self.rtol < _RTOL_POLISH
-        self.branches = _slow_branches(fp)
-        if np.any(self.branches.D <= 0):
+        # At the isotropic point (A = 0) the low-q form does not exist.
+        self.isotropic = fp.anisotropy == 0.0
+        self.branches = None if self.isotropic else _slow_branches(fp)
+        if not self.isotropic and np.any(self.branches.D <= 0):
             raise ValueError(
                 "the slow branches of this fixed point grow with depth "
                 f"(D = {self.branches.D}); need the dominant chains pointing "
                 "down: p > 1, or tilt with |tilt| small enough")
-        c, D = self.branches
-        # Range D / c of the slow tail near p = 1 (see _support).
-        self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
+        if self.isotropic:
+            self._tail_range = math.inf
+        else:
+            c, D = self.branches
+            # Range D / c of the slow tail near p = 1 (see _support).
+            self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
         self._w_sig = star.stress_weights
         self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
@@ -514,6 +512,16 @@ class ResponseSolver:
         self._env_re = np.empty((0, m))
         self._sparse_done = set()
         self._grids = {}
+        # Near p = 1 (D > _D_GRADED) and at p = 1: the graded rule.
+        self.graded = self.isotropic or float(self.branches.D.max()) > _D_GRADED
+        if self.graded:
+            self._rule = _graded.GradedRule(
+                _graded.PanelStore(self._modes if self._polish
+                                   else self._modes_plain, self._moduli),
+                self._w_sig,
+                0.0 if self.isotropic else 1.0 / self._tail_range,
+                self._e_top, self._model_envelope,
+                float(np.max(np.abs(star.vx[down] / star.vz[down]))))
 
     # -- spectral data ------------------------------------------------------
 
@@ -527,6 +535,38 @@ class ResponseSolver:
         V = dm.vectors
         g = self.load._transform(self.amplitudes, dm.q)[:, :, None]
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
+
+    def _modes_plain(self, q):
+        """:meth:`_modes` by plain batched eig of ``M(q)`` (Eq. linearh):
+        absolute error ``~ eps ||M||`` in ``kappa``, enough for
+        ``rtol >= 1e-8`` (the graded rule's lean path; near ``q = 0`` close
+        to ``p = 1`` the polynomial roots of :func:`decaying_modes` are
+        polished one by one, which costs more than the whole rule)."""
+        m = self.top.size
+        out_k = np.empty((q.size, m), complex)
+        out_B = np.empty((q.size, 6, m), complex)
+        gap = np.empty((q.size, 2))
+        for s in range(0, q.size, 4096):
+            op = fourier_operator(self.fixed_point, q[s:s + 4096])
+            w, v = np.linalg.eig(op.M)
+            order = np.argsort(w.real, axis=1)
+            gap[s:s + 4096] = np.take_along_axis(w.real, order[:, m - 1:m + 1],
+                                                 axis=1)
+            order = order[:, :m]
+            kappa = np.take_along_axis(w, order, axis=1)
+            V = op.lift @ np.take_along_axis(v, order[:, None, :], axis=2)
+            g = self.load._transform(self.amplitudes, q[s:s + 4096])[:, :, None]
+            out_k[s:s + 4096] = kappa
+            out_B[s:s + 4096] = V * _solve(V[:, self.top, :], g)[:, None, :]
+        # Where the rounding of eig may hide the sign of a real part (its
+        # Bauer-Fike radius, 1e3 * 16 eps ||M||_F, reaches a decaying root or
+        # the next one), the accurate path.
+        op_norm = np.abs(fourier_operator(self.fixed_point, q[-1:]).M).max() * 6
+        r = 1e3 * 16 * _EPS * max(1.0, float(op_norm))
+        doubt = (gap[:, 0] > -r) | (gap[:, 1] < r)
+        if doubt.any():
+            out_k[doubt], out_B[doubt] = self._modes(q[doubt])
+        return out_k, out_B
 
     def _moduli(self, B):
         """``sum_n |w_sn B_nm|`` (..., 3, m) of ``B`` (..., 6, m): the
@@ -761,6 +801,8 @@ class ResponseSolver:
         x = real_array("x", np.atleast_1d(x_in), ndim=1)
         z = real_array("z", np.atleast_1d(z_in), ndim=1, low=0.0,
                        allowed=">= 0 (depth below the loaded surface)")
+        if self.graded:
+            return self._evaluate_graded(x, z, x_in, z_in, zz_only)
         xlo, xhi = float(x.min()), float(x.max())
         lo, hi = self._support(z, self.rtol)
         tol_abs = 0.3 * self.rtol * self._scale_guess(z, lo, hi)
@@ -823,10 +865,51 @@ class ResponseSolver:
             images = bad & (alias > 0.5 * target) & (alias > 4 * noise)
             k = np.where(images, k + 1, k)
             todo = np.flatnonzero((short | images) & (k <= self._kmax(qmax)))
+        return self._result(x, z, x_in, z_in, zz_only, P, err, scale, hstep,
+                            qmax)
+
+    def _evaluate_graded(self, x, z, x_in, z_in, zz_only):
+        """:meth:`evaluate` by the graded rule (near and at ``p = 1``)."""
+        def fail(i, nodes):
+            raise ValueError(
+                f"at depth z = {z[i]:g} with |x| up to {np.abs(x).max():g} the "
+                f"graded wavenumber rule would need {nodes:.3g} nodes (limit "
+                f"{_graded.MAX_NODES:.0e}); ask for x closer to the load "
+                "(|x| + 2 z <= ~1e4) or a larger rtol")
+
+        P, quad, tail, noise, scale, dq, qcut = self._rule.evaluate(
+            x, z, self.rtol, zz_only, self._probe_points, fail)
+        err = quad + tail + noise
+        return self._result(x, z, x_in, z_in, zz_only, P, err, scale, dq, qcut)
+
+    def _probe_points(self, z):
+        """x of the scale probes at each depth, (nz, 17): across the core of
+        the response (the peaks at ``c_j z`` widened by the load and the
+        depth; at ``p = 1`` about ``|x| <= z``)."""
+        c = (np.zeros(2) if self.branches is None else self.branches.c)
+        half = 3 * self.load.width + 0.5 * z + 1.0
+        lo = np.minimum(c.min() * z, 0.0) - half
+        hi = np.maximum(c.max() * z, 0.0) + half
+        t = np.linspace(0.0, 1.0, 17)
+        return lo[:, None] + (hi - lo)[:, None] * t
+
+    def _model_envelope(self, q, z):
+        """A priori envelope (nz, nq) of the stresses: ``q = 0`` moduli, the
+        load's Gaussian and ``exp(-z min(D q^2, q / 2, r))`` (only a
+        first guess of the graded rule's cut-off, checked a posteriori)."""
+        w = self.load.width
+        D = math.inf if self.branches is None else float(self.branches.D.min())
+        r = self._large_q_rate
+        A = float(self._absS0.sum(axis=1).max()) + 1e-300
+        with np.errstate(invalid="ignore"):
+            d = np.minimum(np.minimum(D * q * q, 0.5 * q), r)
+        return A * np.exp(-(q * w) ** 2 / 4 - z[:, None] * d[None])
+
+    def _result(self, x, z, x_in, z_in, zz_only, P, err, scale, hstep, qmax):
+        """The :class:`Response` (scalar ``x`` or ``z`` drop their axis)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0),
                            np.inf)
-        # Scalar x or z drop their axis.
         iz = slice(None) if np.ndim(z_in) else 0
         ix = slice(None) if np.ndim(x_in) else 0
         if zz_only:

@@ -580,7 +580,6 @@ def test_gaussian_load_presets():
     (dict(rtol=1e-13), "rtol"),
     (dict(rtol=0.5), "rtol"),
     (dict(rtol=np.nan), "rtol"),
-    (dict(p=1.0), "p"),
     (dict(p=0.5), "p"),
     (dict(p=0.0), "p"),
     (dict(p=np.inf), "p"),
@@ -591,7 +590,6 @@ def test_gaussian_load_presets():
     (dict(p=None), "p"),
     (dict(p=None, tilt=0.1), "tilt"),
     (dict(anisotropy=1.0), "either p or anisotropy"),
-    (dict(p=None, anisotropy=0.0), "anisotropy"),
 ])
 def test_response_value_errors(kwargs, match):
     args = dict(star="horizontal", p=3.0, load=HH, x=[0.0, 1.0], z=1.0, rtol=1e-6)
