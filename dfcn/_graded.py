@@ -145,14 +145,15 @@ class PanelStore:
     Kronrod nodes of dyadic panels, fetched in one call per request."""
 
     def __init__(self, modes, moduli):
-        self._modes = modes          # q (n,) -> kappa (n, m), B (n, 6, m)
+        self._modes = modes          # q (n,) -> kappa (n, m), B (n, 6, m), cond (n,)
         self._moduli = moduli        # B (..., 6, m) -> (..., 3, m)
         self._data = {}              # (a, b) -> (kappa, B, absS) on 21 nodes
         self._samples = {}           # q -> (kappa, B, absS), envelope samples
 
     def panels(self, edges, extra=()):
-        """kappa (np, 21, m), B (np, 21, 6, m), absS (np, 21, 3, m) on the
-        panels ``edges``; the envelope samples ``extra`` in the same call."""
+        """kappa (np, 21, m), B (np, 21, 6, m), absS (np, 21, 3, m) and the
+        eigenvector conditioning (np, 21) on the panels ``edges``; the
+        envelope samples ``extra`` in the same call."""
         keys = list(zip(edges[:-1].tolist(), edges[1:].tolist()))
         new = [kk for kk in dict.fromkeys(keys) if kk not in self._data]
         xs = [float(v) for v in extra if float(v) not in self._samples]
@@ -160,17 +161,16 @@ class PanelStore:
             e = np.array(new).reshape(-1, 2)
             qn = (0.5 * (e[:, :1] + e[:, 1:])
                   + 0.5 * (e[:, 1:] - e[:, :1]) * T21).ravel()
-            kappa, B = self._modes(np.r_[qn, xs])
+            kappa, B, cond = self._modes(np.r_[qn, xs])
             S = self._moduli(B)
             nn = qn.size
             for i, kk in enumerate(new):
                 sl = slice(21 * i, 21 * i + 21)
-                self._data[kk] = (kappa[sl], B[sl], S[sl])
+                self._data[kk] = (kappa[sl], B[sl], S[sl], cond[sl])
             for j, v in enumerate(xs):
                 self._samples[v] = (kappa[nn + j], B[nn + j], S[nn + j])
         d = [self._data[kk] for kk in keys]
-        return (np.stack([t[0] for t in d]), np.stack([t[1] for t in d]),
-                np.stack([t[2] for t in d]))
+        return tuple(np.stack([t[i] for t in d]) for i in range(4))
 
     def samples(self, qs):
         """Re kappa (n, m) and the moduli (n, 3, m) at stored samples."""
@@ -299,7 +299,7 @@ class GradedRule:
         until the tail and the proxy of every panel's error are within
         ``rtol``; then the sums on every ``x`` with the global estimate."""
         thr = np.full(z.size, np.nan)
-        for _ in range(40):
+        for it in range(10):
             if 21 * (edges.size - 1) > MAX_NODES:
                 fail(0, 21 * (edges.size - 1))
             top = 2.0 ** np.arange(math.floor(math.log2(edges[-1])) + 1,
@@ -314,12 +314,23 @@ class GradedRule:
                                                q_new / h + 1) * h]
                 continue
             err = self._proxy(d, xt, cut)                        # (nz, npan)
-            # Each used panel gets its share (by width) of 0.3 rtol scale.
-            share = 0.3 * rtol * scale[:, None] * np.diff(edges)[None] / \
-                edges[cut + 1][:, None]
-            split = ((err > share)
-                     & (np.arange(edges.size - 1)[None] <= cut[:, None])).any(axis=0)
-            if not split.any():
+            # Each used panel gets its share (by width and by envelope mass)
+            # of 0.3 rtol scale;
+            # below 1e4 eps of the panel's envelope integral the difference
+            # or of 100 eps cond (the eigenvectors' rounding, large near
+            # q = 0 at p ~ 1, where the slow roots nearly meet) the
+            # difference is rounding, which splitting cannot reduce.
+            used = np.arange(edges.size - 1)[None] <= cut[:, None]
+            Ip = (d["env"] * d["wk"]).reshape(z.size, -1, 21).sum(axis=2) / np.pi
+            Ic = (d["env"] * (d["wk"] * d["cond"])).reshape(
+                z.size, -1, 21).sum(axis=2) / np.pi
+            frac = 0.5 * (np.diff(edges)[None] / edges[cut + 1][:, None]
+                          + Ip / np.maximum((Ip * used).sum(axis=1), 1e-300)[:, None])
+            share = np.maximum(0.3 * rtol * scale[:, None] * frac,
+                               1e4 * _EPS * Ip + 100 * _EPS * Ic)
+            split = ((err > share) & used).any(axis=0)
+            if (not split.any() or it == 9
+                    or 21 * (edges.size - 1 + split.sum()) > MAX_NODES):
                 break
             mid = 0.5 * (edges[:-1] + edges[1:])[split]
             edges = np.sort(np.r_[edges, mid])
@@ -327,7 +338,7 @@ class GradedRule:
 
     def _data(self, edges, top, z, zz_only):
         """Node data of the panels ``edges`` at depths ``z``."""
-        kappa, B, S = self.store.panels(edges, top)
+        kappa, B, S, cond = self.store.panels(edges, top)
         npan = edges.size - 1
         q, wk, wg = nodes(edges)
         q, wk, wg = q.ravel(), wk.ravel(), wg.ravel()
@@ -347,7 +358,7 @@ class GradedRule:
             f = np.einsum("qnm,cqm->cnq", B, e)                     # (nz, 6, N)
             sg = np.einsum("sn,cnq->csq", self.w_sig, f)             # (nz, 3, N)
         return dict(q=q, wk=wk, wg=wg, npan=npan, env=env, Es=Es, top=top,
-                    f=f, sg=sg)
+                    f=f, sg=sg, cond=cond.ravel())
 
     def _cut(self, d, edges, z, xp, thr, rtol):
         """Per depth: the last panel used (envelope tail below the target),
@@ -412,6 +423,6 @@ class GradedRule:
             pr = np.einsum("cq,cqp->cp", sg[sl, 0, :nu] * wkm[sl], ph).real
             scale[sl] = np.maximum(np.abs(szz).max(axis=1), np.abs(pr).max(axis=1))
             l1 = np.abs(a[:, :nf]).sum(axis=2).max(axis=1)
-            lb = (env[sl, :nu] * wkm[sl]).sum(axis=1)
-            noise[sl] = _EPS * (2 * qcut[sl] * xabs + 32) * l1 + 100 * _EPS * lb
+            lb = (env[sl, :nu] * wkm[sl] * (100 + d["cond"][:nu])).sum(axis=1)
+            noise[sl] = _EPS * (2 * qcut[sl] * xabs + 32) * l1 + _EPS * lb
         return P, quad, tail, noise, scale, qcut, widest

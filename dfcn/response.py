@@ -140,6 +140,7 @@ _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
 _CHUNK = 4_000_000       # complex entries of Q evaluated at once
 _FIELDS = ("all", "sigma_zz")   # what evaluate computes
 _D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
+_A_MIN = 1e-7            # 0 < anisotropy < _A_MIN: refused (unresolvable)
 
 
 # ---------------------------------------------------------------------------
@@ -343,11 +344,24 @@ def _fixed(star, p, anisotropy, tilt, *, check=True):
                 "dominate and the slow branches grow with depth, so no "
                 "decaying response exists")
         fp = fixed_point(star, p)
-        return check_conditioning(fp) if check else fp
+        return _near_isotropic_check(check_conditioning(fp)) if check else fp
     if p is not None:
         raise ValueError("give either p or anisotropy (and tilt), not both")
     fp = fixed_point(star, anisotropy=anisotropy, tilt=tilt)
-    return check_conditioning(fp) if check else fp
+    return _near_isotropic_check(check_conditioning(fp)) if check else fp
+
+
+def _near_isotropic_check(fp):
+    """Refuse ``0 < A < _A_MIN``: there the slow pair's scale ``c / D ~ A``
+    near ``q = 0`` is below the rounding of the eigen-solves (the fields are
+    those of ``p = 1`` to ``O(A)``)."""
+    if 0.0 < fp.anisotropy < _A_MIN:
+        raise ValueError(
+            f"the fixed point is too close to the isotropic point to resolve "
+            f"(anisotropy A = {fp.anisotropy:.3g}, p = {fp.p!r}): need A = 0 "
+            f"(p = 1 exactly) or A >= {_A_MIN:g} (|p - 1| >~ {_A_MIN:g}); the "
+            "fields differ from those at p = 1 by O(A)")
+    return fp
 
 
 # ---------------------------------------------------------------------------
@@ -516,8 +530,7 @@ class ResponseSolver:
         self.graded = self.isotropic or float(self.branches.D.max()) > _D_GRADED
         if self.graded:
             self._rule = _graded.GradedRule(
-                _graded.PanelStore(self._modes if self._polish
-                                   else self._modes_plain, self._moduli),
+                _graded.PanelStore(self._modes_plain, self._moduli),
                 self._w_sig,
                 0.0 if self.isotropic else 1.0 / self._tail_range,
                 self._e_top, self._model_envelope,
@@ -537,19 +550,32 @@ class ResponseSolver:
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
 
     def _modes_plain(self, q):
-        """:meth:`_modes` by plain batched eig of ``M(q)`` (Eq. linearh):
-        absolute error ``~ eps ||M||`` in ``kappa``, enough for
-        ``rtol >= 1e-8`` (the graded rule's lean path; near ``q = 0`` close
-        to ``p = 1`` the polynomial roots of :func:`decaying_modes` are
-        polished one by one, which costs more than the whole rule)."""
+        """:meth:`_modes` by plain batched eig of ``M(q)`` (Eq. linearh),
+        for the graded rule, and ``||M||_F / sep`` (n,), ``sep`` the distance
+        of the decaying roots from the others: the relative rounding of the
+        decaying subspace in units of eps.
+
+        Absolute error ``~ eps ||M||`` in ``kappa``, enough for
+        ``rtol >= 1e-8`` (near ``q = 0`` close to ``p = 1`` the polynomial
+        roots of :func:`decaying_modes` are polished one by one, which costs
+        more than the whole rule).  Rows where the Bauer-Fike radius of eig
+        reaches the sign of a real part are in doubt (only at q within
+        ~1e-8 of 0, close to p = 1): they take the accurate path."""
         m = self.top.size
         out_k = np.empty((q.size, m), complex)
         out_B = np.empty((q.size, 6, m), complex)
         gap = np.empty((q.size, 2))
+        norm = np.empty(q.size)
+        sep = np.empty(q.size)
         for s in range(0, q.size, 4096):
             op = fourier_operator(self.fixed_point, q[s:s + 4096])
             w, v = np.linalg.eig(op.M)
+            norm[s:s + 4096] = np.linalg.norm(op.M, axis=(1, 2))
             order = np.argsort(w.real, axis=1)
+            ws = np.take_along_axis(w, order, axis=1)
+            # (separation of the decaying subspace from the rest)
+            sep[s:s + 4096] = np.abs(ws[:, :m, None] - ws[:, None, m:]).min(
+                axis=(1, 2))
             gap[s:s + 4096] = np.take_along_axis(w.real, order[:, m - 1:m + 1],
                                                  axis=1)
             order = order[:, :m]
@@ -561,12 +587,13 @@ class ResponseSolver:
         # Where the rounding of eig may hide the sign of a real part (its
         # Bauer-Fike radius, 1e3 * 16 eps ||M||_F, reaches a decaying root or
         # the next one), the accurate path.
-        op_norm = np.abs(fourier_operator(self.fixed_point, q[-1:]).M).max() * 6
-        r = 1e3 * 16 * _EPS * max(1.0, float(op_norm))
+        r = 1e3 * 16 * _EPS * norm
         doubt = (gap[:, 0] > -r) | (gap[:, 1] < r)
         if doubt.any():
             out_k[doubt], out_B[doubt] = self._modes(q[doubt])
-        return out_k, out_B
+        with np.errstate(divide="ignore"):
+            cond = np.where(sep > 0, norm / sep, np.inf)
+        return out_k, out_B, np.minimum(cond, 1.0 / _EPS)
 
     def _moduli(self, B):
         """``sum_n |w_sn B_nm|`` (..., 3, m) of ``B`` (..., 6, m): the

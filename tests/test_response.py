@@ -845,12 +845,13 @@ def test_chirp_phases_exact_against_mpmath(t, kmax):
     assert np.abs(got[sample] - ref).max() < 1e-15     # plain t k^2: ~5e-12
 
 
-def test_near_isotropic_budget_message_names_rtol():
-    """Within the response's own extent the grid is set by its slow tail
-    (range D/c ~ 1e6 at p = 1 + 1e-6), not by x: the error says so."""
-    with pytest.raises(ValueError, match="use a larger rtol"):
-        response("horizontal", 1.000001, GaussianLoad.hhresponse(),
+def test_budget_message_names_the_x_range():
+    """A trapezoid grid over a huge x range is refused with the range the
+    response occupies (near p = 1 the graded rule has no such grid: its
+    slow tail of range D/c ~ 1e6 at p = 1 + 1e-6 costs nothing extra)."""
+    r = response("horizontal", 1.000001, GaussianLoad.hhresponse(),
                  np.linspace(-5.0, 5.0, 11), 1.0, rtol=1e-6)
+    assert r.error_estimate <= 1e-6
     with pytest.raises(ValueError, match="narrower x range"):
         response("horizontal", 3.0, GaussianLoad.hhresponse(),
                  np.linspace(-1e9, 1e9, 11), 1.0)

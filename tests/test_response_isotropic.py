@@ -3,8 +3,9 @@
 Independent reference: the decaying modes from the generalised eigenproblem
 ``(J - i q S) v = kappa C v`` (scipy.linalg.eig, infinite eigenvalues of the
 singular ``C`` dropped; not dfcn.linear / dfcn.spectrum), integrated by
-QUADPACK (scipy.integrate.quad, tolerance 1e-12) on panels graded
-geometrically from ``1e-3 c / D`` (``1e-9`` at ``p = 1``) to the load's cut-off.
+QUADPACK-style adaptive Gauss-Kronrod (scipy.integrate.quad_vec, tolerance
+1e-12) on panels graded geometrically from ``q_low = min(1e-4, 1e-3 c / D)``
+to the load's cut-off, and an 8-point Gauss rule on ``[0, q_low]``.
 """
 
 import math
@@ -12,7 +13,7 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from scipy.integrate import quad
+from scipy.integrate import quad_vec
 
 from dfcn.fixed import fixed_point
 from dfcn.response import (GaussianLoad, ResponseSolver, asymptotic_response,
@@ -25,7 +26,8 @@ V15 = GaussianLoad.vertical_p1p5()
 
 
 def _quad_reference(fp, load, x, z, q_low):
-    """(sigma_zz, sigma_xx, sigma_xz) at (x, z), by adaptive quadrature of
+    """(sigma_zz, sigma_xx, sigma_xz) at the points ``x`` (shape (3, nx)) and
+    depth ``z``, by adaptive quadrature (scipy quad_vec, 1e-13) of
     Eq. responseform over q in [0, q_max] (module docstring)."""
     star = fp.star
     J = boltzmann_jacobian(fp.P)
@@ -35,6 +37,7 @@ def _quad_reference(fp, load, x, z, q_low):
     a = load.top_amplitudes(star)
     w = load.width
     wts = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
+    x = np.atleast_1d(np.asarray(x, dtype=float))
 
     def stresses(q):
         k, V = sla.eig(J - 1j * q * S, C)
@@ -44,23 +47,146 @@ def _quad_reference(fp, load, x, z, q_low):
         g = a * w * math.sqrt(math.pi) * math.exp(-(q * w) ** 2 / 4)
         c = np.linalg.solve(V[top][:, sel], g)
         Q = V[:, sel] @ (np.exp(k[sel] * z) * c)
-        return (np.exp(1j * q * x) * (wts @ Q)).real / np.pi
+        return (np.exp(1j * q * x)[None] * (wts @ Q)[:, None]).real / np.pi
 
     # Beyond: the load's transform times the slowest large-q decay
     # exp(-2 z) (the large-q rate is >= 2 here) below 1e-15 of the peak.
-    q_max = max(2 * math.sqrt(max(1.0, 36.0 - 2.0 * z)) / w, 40.0 / max(z, 1e-3) + 4.0)
-    q_max = min(q_max, 2 * math.sqrt(36.0) / w)
-    edges = np.r_[0.0, np.geomspace(q_low, q_max, 60)]
-    out = np.zeros(3)
+    q_max = max(2 * math.sqrt(max(1.0, 36.0 - 2.0 * z)) / w,
+                40.0 / max(z, 1e-3) + 4.0)
+    q_max = min(q_max, 12.0 / w)
+    # [0, q_low]: the integrand is analytic there (q_low << c / D), and a
+    # plain 8-point Gauss rule keeps the nodes off q ~ 0, where the
+    # near-degenerate slow roots make each solve noisy.
+    t, wt = np.polynomial.legendre.leggauss(8)
+    out = sum(wi * q_low / 2 * stresses(q_low / 2 * (ti + 1))
+              for ti, wi in zip(t, wt))
+    edges = np.geomspace(q_low, q_max, 40)
     for lo, hi in zip(edges[:-1], edges[1:]):
-        for i in range(3):
-            out[i] += quad(lambda q: stresses(q)[i], lo, hi, epsabs=1e-14,
-                           epsrel=1e-12, limit=200)[0]
+        out += quad_vec(stresses, lo, hi, epsabs=1e-14, epsrel=1e-12)[0]
     return out
 
 
 def _q_low(p, star):
     if p == 1.0:
-        return 1e-9
+        return 1e-4
     c, D = slow_branches(star, p)
-    return 1e-3 * float(np.abs(c).min() / D.max())
+    return min(1e-4, 1e-3 * float(np.abs(c).min() / D.max()))
+
+
+def _check(star, p, load, z, rtol=1e-6, nx=3):
+    """The solver's estimate bounds its error against the reference at a
+    few x (the scale: max |sigma_zz| on a window across the response)."""
+    fp = fixed_point(star, p)
+    s = ResponseSolver(star, p, load, rtol)
+    xs = np.array([0.0, 0.4 + 0.6 * z, -1.0 - 1.1 * z])[:nx]
+    r = s.evaluate(xs, z)
+    ref = _quad_reference(fp, load, xs, z, _q_low(p, star))
+    win = s.evaluate(np.linspace(-4 - 2 * z, 4 + 2 * z, 801), z)
+    scale = np.abs(win.sigma_zz).max()
+    got = np.stack([r.sigma_zz, r.sigma_xx, r.sigma_xz])
+    err = np.abs(got - ref).max() / scale
+    assert err <= r.error_estimate <= rtol, (err, r.error_estimate)
+    assert win.error_estimate <= rtol
+    return err
+
+
+_FAST = [("horizontal", HH), ("vertical", V15)]
+
+
+@pytest.mark.parametrize("star,load", _FAST)
+@pytest.mark.parametrize("p", [1.01, 1.0001, 1.0])
+@pytest.mark.parametrize("z", [0.5, 20.0])
+def test_estimate_bounds_error(star, load, p, z):
+    _check(star, p, load, z)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("star,load", _FAST + [("vertical", V0)])
+@pytest.mark.parametrize("p", [1.01, 1.001, 1.0001, 1.000001, 1.0])
+@pytest.mark.parametrize("z", [0.0, 0.3, 5.0, 100.0])
+def test_estimate_bounds_error_all(star, load, p, z):
+    _check(star, p, load, z)
+
+
+def test_tight_rtol_at_p_1():
+    """rtol = 1e-10 (the polished eigen path) at p = 1 + 1e-4 and p = 1."""
+    for p in (1.0001, 1.0):
+        err = _check("horizontal", p, HH, 2.0, rtol=1e-10, nx=2)
+        assert err < 1e-10
+
+
+def test_issue_reference_at_p_1():
+    """Issue 12: horizontal star, P0 = P1 = exp(-x^2 / 0.4), z = 10:
+    sigma_zz(0) = 0.0036870 (an independent quadrature)."""
+    r = response("horizontal", 1.0, HH, 0.0, 10.0, rtol=1e-8)
+    assert float(r.sigma_zz) == pytest.approx(0.0036870, abs=5e-8)
+
+
+def test_p_to_1_is_continuous():
+    """The fields at p = 1 + 1e-7 are those at p = 1 to O(p - 1); so are
+    the forces (the horizontal star's F_z = F_injected (1 - p^-2) -> 0)."""
+    x = np.linspace(-12.0, 12.0, 241)
+    for star, load in _FAST:
+        a = response(star, 1.0, load, x, [0.0, 1.0, 30.0], rtol=1e-8)
+        b = response(star, 1.0 + 1e-7, load, x, [0.0, 1.0, 30.0], rtol=1e-8)
+        scale = np.abs(a.sigma_zz).max(axis=1)
+        d = np.abs(a.sigma_zz - b.sigma_zz).max(axis=1) / scale
+        assert np.all(d < 1e-5), d
+        assert b.force_z == pytest.approx(a.force_z, abs=1e-6)
+    # Closer than A = 1e-7 (but not at p = 1) the slow scale c / D is below
+    # the eigen-solves' rounding: refused, naming the range.
+    with pytest.raises(ValueError, match=r"need A = 0 \(p = 1 exactly\) or "
+                       r"A >= 1e-07"):
+        response("horizontal", 1.0 + 1e-9, HH, x, 1.0)
+    assert response("horizontal", 1.0, HH, 0.0, 1.0).force_z == pytest.approx(
+        0.0, abs=1e-14)
+
+
+def test_graded_and_trapezoid_rules_agree(monkeypatch):
+    """At p = 1.01 (D = 29) both wavenumber rules apply: the trapezoid
+    rule with its alias control (forced by raising the switch) and the
+    graded rule agree within their two estimates."""
+    import sys
+    mod = sys.modules["dfcn.response"]
+    x = np.linspace(-20.0, 20.0, 401)
+    z = np.array([0.0, 2.0, 40.0])
+    g = ResponseSolver("vertical", 1.01, V15, 1e-8)
+    monkeypatch.setattr(mod, "_D_GRADED", math.inf)
+    t = ResponseSolver("vertical", 1.01, V15, 1e-8)
+    assert g.graded and not t.graded
+    a, b = g.evaluate(x, z), t.evaluate(x, z)
+    scale = np.abs(b.sigma_zz).max(axis=1)
+    for fa, fb in ((a.sigma_zz, b.sigma_zz), (a.sigma_xx, b.sigma_xx),
+                   (a.sigma_xz, b.sigma_xz)):
+        d = np.abs(fa - fb).max(axis=1) / scale
+        assert np.all(d <= a.error_estimate + b.error_estimate), d
+
+
+@pytest.mark.parametrize("star,load", _FAST)
+def test_boundary_data_and_force_balance_at_p_1(star, load):
+    """p = 1: the entering components are the load at z = 0, and the
+    x-integral of sigma_zz and sigma_xz is the force from q = 0 at every
+    depth (force balance; the tails are algebraic, so a wide window)."""
+    s = ResponseSolver(star, 1.0, load, 1e-8)
+    x = np.linspace(-3.0, 3.0, 601)
+    r = s.evaluate(x, 0.0)
+    prof = load.profile(star, x)
+    for n in s.star.top:
+        np.testing.assert_allclose(r.P[n], prof[n], atol=1e-7)
+    x = np.linspace(-300.0, 300.0, 6001)
+    r = s.evaluate(x, [1.0, 10.0])
+    # (the algebraic tail beyond |x| = 300 carries ~ (z / x)^3 of the force)
+    np.testing.assert_allclose(np.trapezoid(r.sigma_zz, x, axis=1), s.force_z,
+                               atol=1e-6)
+    np.testing.assert_allclose(np.trapezoid(r.sigma_xz, x, axis=1), s.force_x,
+                               atol=1e-6)
+
+
+def test_low_q_form_refused_at_p_1():
+    for f in (lambda: slow_branches("horizontal", 1.0),
+              lambda: asymptotic_response("vertical", 1.0, 0.0, 1.0, 1.0),
+              lambda: slow_branches("vertical", anisotropy=0.0)):
+        with pytest.raises(ValueError, match="isotropic fixed point: D is "
+                           "infinite"):
+            f()
+    assert ResponseSolver("horizontal", 1.0, HH).branches is None
