@@ -129,6 +129,7 @@ from .spectrum import _low_q, check_conditioning, decaying_modes
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
+           "Extent", "CostHint",
            "flamant", "asymptotic_response", "AsymptoticResponse",
            "SlowBranches", "slow_branches"]
 
@@ -141,6 +142,9 @@ _CHUNK = 4_000_000       # complex entries of Q evaluated at once
 _FIELDS = ("all", "sigma_zz")   # what evaluate computes
 _D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
 _A_MIN = 1e-7            # 0 < anisotropy < _A_MIN: refused (unresolvable)
+_X_MAX = 1e9             # |x|, z beyond: refused (no grid reaches them)
+_Z_BLOCK = 1024          # depths evaluated at once
+_WIDTH_RANGE = (1e-6, 1e6)   # load widths the solver accepts
 
 
 # ---------------------------------------------------------------------------
@@ -414,6 +418,94 @@ class Response:
     load: GaussianLoad
 
 
+def _concat(parts, x_in, zz_only):
+    """One :class:`Response` from depth blocks (1-D ``z``)."""
+    first = parts[0]
+    cat = lambda name, axis: None if getattr(first, name) is None else \
+        np.concatenate([getattr(r, name) for r in parts], axis=axis)  # noqa: E731
+    ax = 0
+    return Response(
+        x=first.x, z=cat("z", 0),
+        P=None if zz_only else np.concatenate([r.P for r in parts], axis=1),
+        sigma_zz=cat("sigma_zz", ax), sigma_xx=cat("sigma_xx", ax),
+        sigma_xz=cat("sigma_xz", ax), error_estimate=cat("error_estimate", 0),
+        q_step=cat("q_step", 0), q_max=cat("q_max", 0), force_z=first.force_z,
+        force_x=first.force_x, fixed_point=first.fixed_point, load=first.load)
+
+
+@dataclass(frozen=True)
+class Extent:
+    """Where the response at one depth is significant (for choosing a view).
+
+    Attributes
+    ----------
+    z : float
+        The depth.
+    lo, hi : float
+        The smallest interval holding every ``x`` where
+        ``|sigma_zz| >= fraction * peak`` (the far field is 0: the load is
+        localised): the window to plot.
+    peak : float
+        ``max_x |sigma_zz|`` at that depth.
+    x_peak : float
+        Where it is reached.
+    fraction : float
+        The threshold used.
+    tail, tail_x : float
+        ``max |sigma_zz|`` outside ``[lo, hi]`` relative to ``peak``, and
+        where, on 48 points out to ``tail_reach`` beyond the window: the
+        slow tail, to report separately.
+    tail_reach : float
+        ``min(max(3 D / c, hi - lo), 8 (hi - lo))``.
+    tail_range : float
+        The range ``D / c`` of the slow tail near ``p = 1`` (``inf`` at
+        ``p = 1``, where the tails are algebraic).
+    """
+
+    z: float
+    lo: float
+    hi: float
+    peak: float
+    x_peak: float
+    fraction: float
+    tail: float
+    tail_x: float
+    tail_reach: float
+    tail_range: float
+
+
+@dataclass(frozen=True)
+class CostHint:
+    """What an :meth:`ResponseSolver.evaluate` call will cost, before it runs.
+
+    Attributes
+    ----------
+    method : str
+        ``"trapezoid"`` (alias-controlled trapezoid rule with chirp-z sums)
+        or ``"graded"`` (graded Gauss-Kronrod panels, near and at ``p = 1``).
+    nodes : int
+        Estimated wavenumber nodes (eigen-solves) of the deepest-costing
+        depth.
+    work : float
+        Estimated node-point products (``nodes * len(x)`` summed over the
+        depths for the graded rule, ``(nodes + len(x)) log`` for the
+        trapezoid rule).
+    slow : bool
+        Whether the call is expected to take more than about 0.2 s.
+    reason : str
+        Why (empty when not slow).
+    """
+
+    method: str
+    nodes: int
+    work: float
+    slow: bool
+    reason: str
+
+
+_SLOW_WORK = 2e7         # CostHint.slow above this estimated work
+
+
 class _Grid:
     """Spectral data on ``q_n = n h`` (n = 0..N-1), extended on demand;
     ``absS = sum_n |w_sn B_nm|`` (the three stresses) is kept for the
@@ -480,7 +572,18 @@ class ResponseSolver:
         self.rtol = real_scalar("rtol", rtol, low=_RTOL_RANGE[0],
                                 high=_RTOL_RANGE[1])
         self.load = load
-        self.amplitudes = load.top_amplitudes(star)
+        a = load.top_amplitudes(star)
+        # The response is linear in the amplitudes: solved for a / 2^e
+        # (exact) and scaled back, so that no amplitude overflows inside.
+        self._amp_scale = math.ldexp(1.0, math.frexp(float(np.abs(a).max()))[1] - 1) \
+            if np.abs(a).max() > 1e100 else 1.0
+        self.amplitudes = a / self._amp_scale
+        w = load.width
+        if not _WIDTH_RANGE[0] <= w <= _WIDTH_RANGE[1]:
+            raise ValueError(
+                f"load width must be in [{_WIDTH_RANGE[0]:g}, "
+                f"{_WIDTH_RANGE[1]:g}] (in units of the chain length); got "
+                f"{w!r}")
         self.fixed_point = fp = _fixed(star, p, anisotropy, tilt)
         self.star = star
         self.top = np.array(star.top)
@@ -514,7 +617,10 @@ class ResponseSolver:
         self._large_q_rate = float(np.min(
             (1 + P[(down + 2) % 6] + P[(down - 2) % 6]) / star.vz[down]))
         fz, fx = (self._w_sig[[0, 2]] @ self._B0.sum(axis=1)).real
-        self.force_z, self.force_x = float(fz), float(fx)
+        self._force = (float(fz), float(fx))
+        with np.errstate(over="ignore"):
+            self.force_z, self.force_x = (float(fz) * self._amp_scale,
+                                          float(fx) * self._amp_scale)
         # Beyond q_top the load's transform is below 1e-312 of its peak.
         q_hi = 2 * math.sqrt(720.0) / load.width
         self._e_top = math.ceil(math.log2(q_hi))
@@ -705,7 +811,7 @@ class ResponseSolver:
 
     def _scale_guess(self, z, lo, hi):
         """A priori (under-)estimate of max |sigma_zz| at depth z."""
-        f = max(abs(self.force_z), abs(self.force_x),
+        f = max(abs(self._force[0]), abs(self._force[1]),
                 1e-3 * np.abs(self.amplitudes).sum() * self.load.width)
         return f / (hi - lo + self.load.width)
 
@@ -828,6 +934,19 @@ class ResponseSolver:
         x = real_array("x", np.atleast_1d(x_in), ndim=1)
         z = real_array("z", np.atleast_1d(z_in), ndim=1, low=0.0,
                        allowed=">= 0 (depth below the loaded surface)")
+        for name, v in (("x", x), ("z", z)):
+            if np.abs(v).max() > _X_MAX:
+                raise ValueError(
+                    f"{name} must satisfy |{name}| <= {_X_MAX:g} (beyond, no "
+                    "wavenumber grid resolves the phases q x and the "
+                    f"response's extent); got max |{name}| = "
+                    f"{np.abs(v).max():g}")
+        if z.size > _Z_BLOCK:
+            # Depths in blocks: memory grows with len(z) only through the
+            # result itself.
+            parts = [self.evaluate(x, z[s:s + _Z_BLOCK], fields=fields)
+                     for s in range(0, z.size, _Z_BLOCK)]
+            return _concat(parts, x_in, zz_only)
         if self.graded:
             return self._evaluate_graded(x, z, x_in, z_in, zz_only)
         xlo, xhi = float(x.min()), float(x.max())
@@ -939,6 +1058,15 @@ class ResponseSolver:
                            np.inf)
         iz = slice(None) if np.ndim(z_in) else 0
         ix = slice(None) if np.ndim(x_in) else 0
+        if self._amp_scale != 1.0:
+            with np.errstate(over="ignore"):
+                P = P * self._amp_scale
+            if not np.all(np.isfinite(P)):
+                raise ValueError(
+                    "the load's amplitudes are too large: the response "
+                    "overflows double precision (need max |amplitude| * "
+                    "width <~ 1e300); got amplitudes "
+                    f"{dict(self.load.amplitudes)}")
         if zz_only:
             szz, sig, P = P[0], None, None
         else:
@@ -951,6 +1079,92 @@ class ResponseSolver:
             error_estimate=rel[iz], q_step=hstep[iz], q_max=qmax[iz],
             force_z=self.force_z, force_x=self.force_x,
             fixed_point=self.fixed_point, load=self.load)
+
+    def extent(self, z, fraction=1e-2):
+        """Where the response at depth ``z`` is significant (see :class:`Extent`).
+
+        ``sigma_zz`` is evaluated on 801 points across a window about the
+        peaks (``c_j z`` widened by the load and the depth), doubled until
+        the field at the window's edges is below ``fraction`` of the peak.
+
+        Parameters
+        ----------
+        z : float
+            Depth ``>= 0``.
+        fraction : float, default 1e-2
+            In ``(0, 0.5]``.
+
+        Returns
+        -------
+        Extent
+        """
+        z = real_scalar("z", z, low=0.0, allowed=">= 0")
+        fraction = real_scalar("fraction", fraction, low=0.0, low_open=True,
+                               high=0.5, allowed="in (0, 0.5]")
+        xp = self._probe_points(np.array([z]))[0]
+        lo, hi = float(xp[0]), float(xp[-1])
+        for _ in range(8):
+            x = np.linspace(lo, hi, 801)
+            r = self.evaluate(x, z, fields="sigma_zz")
+            a = np.abs(r.sigma_zz)
+            peak = float(a.max())
+            big = np.flatnonzero(a >= fraction * peak)
+            if big[0] > 0 and big[-1] < x.size - 1:
+                break
+            mid, half = 0.5 * (lo + hi), hi - lo
+            lo, hi = mid - half, mid + half
+        i0, i1 = max(big[0] - 1, 0), min(big[-1] + 1, x.size - 1)
+        lo, hi = float(x[i0]), float(x[i1])
+        # The slow tail: 24 points each side, geometric out to 3 D / c
+        # (at most 8 windows away).
+        reach = min(max(3 * self._tail_range, hi - lo), 8 * (hi - lo))
+        d = np.geomspace(1e-2 * (hi - lo), reach, 24)
+        xt = np.r_[lo - d[::-1], hi + d]
+        at = np.abs(self.evaluate(xt, z, fields="sigma_zz").sigma_zz)
+        j = int(np.argmax(at))
+        return Extent(z=z, lo=lo, hi=hi, peak=peak,
+                      x_peak=float(x[np.argmax(a)]), fraction=fraction,
+                      tail=float(at[j] / peak), tail_x=float(xt[j]),
+                      tail_reach=float(reach), tail_range=self._tail_range)
+
+    def cost(self, x, z):
+        """Estimate the cost of ``evaluate(x, z)`` without computing it.
+
+        Returns
+        -------
+        CostHint
+        """
+        x = real_array("x", np.atleast_1d(x), ndim=1)
+        z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
+        nx = x.size
+        if self.graded:
+            k = self._rule.widths(x, z)
+            qe = np.array([self._rule.a_priori_end(z[i:i + 1], int(k[i]),
+                                                   self.rtol)[0]
+                           for i in range(z.size)])
+            m0 = np.array([self._rule.first_level(int(kk)) for kk in k])
+            panels = qe * 2.0 ** k + (m0 - k) / 2 + 1
+            nodes = 21 * panels
+            work = float((nodes * (nx + 17)).sum())
+            drivers = "x far from the load (|x| + 2 z large), a narrow load"
+        else:
+            lo, hi = self._support(z, self.rtol)
+            k = self._ladder(float(x.min()), float(x.max()), lo, hi)
+            thr = 0.075 * self.rtol * self._scale_guess(z, lo, hi)
+            qc = self._a_priori_cut(z, thr)
+            nodes = qc * 2.0 ** k
+            work = float(((nodes + nx) * np.log2(nodes + nx + 2) * 10).sum())
+            drivers = ("a wide x range or a deep z (a fine step), a narrow "
+                       "load (a long q range)")
+        n = int(np.max(nodes))
+        slow = work > _SLOW_WORK or n > 0.5 * (_graded.MAX_NODES if self.graded
+                                               else _MAX_NODES)
+        reason = ""
+        if slow:
+            reason = (f"about {n:.3g} wavenumber nodes at the costliest depth "
+                      f"and {z.size} depth(s) x {nx} point(s): {drivers}")
+        return CostHint(method="graded" if self.graded else "trapezoid",
+                        nodes=n, work=work, slow=slow, reason=reason)
 
     def _kmax(self, qmax):
         """Largest ladder index allowed by the node budget."""

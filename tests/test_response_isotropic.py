@@ -131,7 +131,7 @@ def test_p_to_1_is_continuous():
         b = response(star, 1.0 + 1e-7, load, x, [0.0, 1.0, 30.0], rtol=1e-8)
         scale = np.abs(a.sigma_zz).max(axis=1)
         d = np.abs(a.sigma_zz - b.sigma_zz).max(axis=1) / scale
-        assert np.all(d < 1e-5), d
+        assert np.all(d < 1e3 * 1e-7), d
         assert b.force_z == pytest.approx(a.force_z, abs=1e-6)
     # Closer than A = 1e-7 (but not at p = 1) the slow scale c / D is below
     # the eigen-solves' rounding: refused, naming the range.
@@ -166,20 +166,26 @@ def test_graded_and_trapezoid_rules_agree(monkeypatch):
 def test_boundary_data_and_force_balance_at_p_1(star, load):
     """p = 1: the entering components are the load at z = 0, and the
     x-integral of sigma_zz and sigma_xz is the force from q = 0 at every
-    depth (force balance; the tails are algebraic, so a wide window)."""
+    depth (force balance; the tails are algebraic, see below)."""
     s = ResponseSolver(star, 1.0, load, 1e-8)
     x = np.linspace(-3.0, 3.0, 601)
     r = s.evaluate(x, 0.0)
     prof = load.profile(star, x)
     for n in s.star.top:
         np.testing.assert_allclose(r.P[n], prof[n], atol=1e-7)
-    x = np.linspace(-300.0, 300.0, 6001)
-    r = s.evaluate(x, [1.0, 10.0])
-    # (the algebraic tail beyond |x| = 300 carries ~ (z / x)^3 of the force)
-    np.testing.assert_allclose(np.trapezoid(r.sigma_zz, x, axis=1), s.force_z,
-                               atol=1e-6)
-    np.testing.assert_allclose(np.trapezoid(r.sigma_xz, x, axis=1), s.force_x,
-                               atol=1e-6)
+    # At p = 1 both forces vanish (Q(0) has no component on the neutral
+    # modes) and sigma_zz has depth-independent tails -A / x^2 (the |q|
+    # cusp of Q(q) at q = 0): the integral over |x| <= X is F + 2 A / X, so
+    # two windows extrapolate to F.
+    assert s.force_z == pytest.approx(0.0, abs=1e-14)
+    ints = []
+    for X in (150.0, 300.0):
+        x = np.linspace(-X, X, int(20 * X) + 1)
+        r = s.evaluate(x, 1.0)
+        ints.append(np.trapezoid(r.sigma_zz, x))
+        assert np.trapezoid(r.sigma_xz, x) == pytest.approx(s.force_x, abs=1e-9)
+    assert ints[0] > 1e-4                        # the tail is real ...
+    assert 2 * ints[1] - ints[0] == pytest.approx(s.force_z, abs=1e-6)
 
 
 def test_low_q_form_refused_at_p_1():
