@@ -3,109 +3,56 @@
 A low density of extra chains is injected at the top surface ``z = 0``
 along some of the top-entering directions, ``p_i(x, 0) = a_i exp(-(x/w)^2)``
 (:class:`GaussianLoad`), and the linearised Eq. discretemaster about a
-uniform fixed point is solved in the half-plane ``z >= 0`` with all
-perturbations decaying as ``z -> inf``.
+uniform fixed point (``p >= 1``, the isotropic point ``p = 1`` included) is
+solved in the half-plane ``z >= 0`` with all perturbations decaying as
+``z -> inf``.
 
 Method
 ------
-With ``Q(q, z) = int p(x, z) exp(-i q x) dx`` each Fourier mode obeys
-Eq. linearh.  Only the ``m = len(star.top)`` decaying eigenmodes
-(``Re kappa_j < 0``, :func:`dfcn.spectrum.decaying_modes`) may appear, and
-their amplitudes follow from the ``m`` entering components (for
-``rtol >= 1e-8`` from plain batched eig, ``decaying_modes(polish=False)``:
-its absolute error ``~ eps ||M||`` in ``kappa`` is a relative
-``~ z eps ||M||`` in the field)::
+Each Fourier mode obeys Eq. linearh; only the ``m = len(star.top)``
+decaying eigenmodes may appear, their amplitudes fixed by the entering
+components::
 
     Q(q, z) = V(q) diag(exp(kappa_j(q) z)) c(q),   V_top(q) c(q) = g_top(q),
 
-with ``g_i(q) = a_i w sqrt(pi) exp(-q^2 w^2 / 4)`` the load's transform.
-Because ``M(-q) = conj(M(q))`` the field is real and
+``g_i(q) = a_i w sqrt(pi) exp(-q^2 w^2 / 4)``, and (Eq. responseform without
+assuming the ``x -> -x`` symmetry)
 
-    p(x, z) = (1/pi) Re int_0^inf exp(i q x) Q(q, z) dq,
+    p(x, z) = (1/pi) Re int_0^inf exp(i q x) Q(q, z) dq.
 
-which is Eq. responseform without assuming the ``x -> -x`` symmetry (so it
-holds for rotated stars and sheared fixed points too).  At ``q = 0`` the two
-slow modes become neutral (force balance); there the decaying subspace is
-the null space ``span{P_n vz_n, P_n vx_n}`` of the Jacobian plus the fast
-decaying eigenvectors, which gives ``Q(0, z)`` exactly and with it the total
-forces ``F_z = int sigma_zz dx = sum_n vz_n^2 Q_n(0)`` and
-``F_x = int sigma_xz dx``, independent of depth.
+At ``q = 0`` the decaying subspace is the null space ``span{P vz, P vx}``
+plus the fast decaying modes: ``Q(0)`` exactly, hence the forces
+``F_z = int sigma_zz dx`` and ``F_x = int sigma_xz dx`` (force balance).
 
-Quadrature
-----------
-The integral is the trapezoid rule on the full line with step ``h``. By
-Poisson summation its error is exactly the sum of periodic images
-``sum_{k != 0} p(x + 2 pi k / h)``, so ``h`` is chosen from the extent of
-the response at depth ``z`` (peaks at ``x = c_j z`` of variance ``2 D_j z``,
-Eq. responselargez, the load width, a short-range margin and, near
-``p = 1``, the range ``D / c`` of a sign-changing slow tail, see
-``_support``) and from the ``x`` range asked for. The steps form the ladder
-``h = 2^-k`` so that grids nest and the spectral data are cached and shared
-between depths. The cut-off ``q_max`` is taken where the rigorous envelope
-of the three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)``
-(``w_sn`` the weights of Eq. stresstensor; the envelope of the ``P_n`` alone
-could be 3 times smaller), has a negligible tail: the trapezoid rule
-(doubled) on the grid nodes, then on a few samples past the grid's end
-(nodes ``end + 2^i`` up to twice the end) and on the dyadic ``q = 2^e`` up
-to where the load's transform is ``1e-312`` of its peak. Every sample is an
-exact dyadic number, so the samples and the grids share their eigen-solves.
-A cold evaluation usually needs ONE eigen call: the grid up to an a priori
-cut-off (a model envelope from the ``q = 0`` data, the load's Gaussian and
-the decay ``exp(-z min(D q^2, r))``, ``r`` the large-q rate
-``min_n (1 + P_{n+2} + P_{n-2}) / vz_n`` of the slowest decaying mode) with
-its end samples and the dyadic samples, about 15 wavenumbers beyond the
-grid. Where that guess is short (intermediate depths, near-isotropic ``p``),
-the crossing is predicted from a Gaussian-in-``q^2`` model of the samples
-and the grid extended once more. Both choices are checked a posteriori: the
-field is also formed with step ``2 h`` (every other node, no new
-eigen-solves), whose images lie at half the distance, and ``|p_h - p_2h|``
-(an over-estimate of the images of ``p_h``) plus the envelope tail is the
-reported error; if it exceeds the tolerance the step is halved. ``p_2h``
-needs no second sum: ``p_2h(x) = p_h(x) + p_h(x + pi / h)``, so
-``p_h - p_2h`` is the same sum with coefficients ``-(-1)^j a_j``. For
-uniformly spaced ``x`` the sums are chirp-z (Bluestein) transforms,
-``O((N + n_x) log)``, two real sums per complex transform, with the chirp
-phases reduced exactly (``scipy.signal.czt`` loses 1e-12 .. 1e-11 of
-``sum |a|`` on grids of 10^3 .. 10^4 nodes); otherwise direct sums. The
-scale ``max |sigma_zz|`` is probed on a whole period by one FFT.
+Two wavenumber rules (engines beside this module):
 
-Findings on the paper (computed)
---------------------------------
-* The paper's recipe, ``q = (n - 1/2) 0.01``, ``n <= 1000``, has images at
-  distance ``2 pi / 0.01 = 628`` and so aliases once the response spans that
-  (``2 c z ~ 628`` at ``z ~ 540`` for the horizontal star, earlier counting
-  the peak widths); and it truncates at ``q = 10``, which cannot represent
-  the vertical loads of width 0.09 of Eq. vpertchoices (their transform is
-  still ``exp(-0.2) = 0.82`` of its peak there).  For Fig. hhresponse at
-  ``z = 1`` its error is ``1.0e-6`` of ``max sigma_zz``.
-* Eq. vpertchoices (vertical star, ``p = 2``): both loads put the same
-  ``sigma_zz`` into the ENTERING chains at ``z = 0`` (``1 * eps`` and
-  ``2 * (1/2)^2 * 2 eps``, equal to rounding), and the total
-  ``sigma_zz(x, 0)`` profiles are close (max difference 2.3% of the peak:
-  0.955 vs 0.978), but not equal: the outgoing chains answer differently.
-  ``sigma_xx(0)`` differs by a factor 55 (0.056 vs 3.06) and the total
-  forces by 11%: ``F_z = 0.14431`` (``P0`` load) and ``0.16153``
-  (``P1 = P5``) against ``0.15952`` injected.  So "the same profile for
-  sigma_zz(0)" holds for the injected chains (and roughly for the total
-  profile), not for the total force.  Normalised by their forces the two
-  responses differ by 9% of the peak at ``z = 20`` and 1.8% at ``z = 400``
-  (Fig. hvresponse).
-* Fig. hvcontour is reproduced with ``p = 2`` (the ``p`` of
-  Fig. hvspectrum): small side peaks for ``z < 0.6``, a single central peak
-  of ``sigma_zz`` for ``0.62 <= z <= 4.4``, two peaks from ``z ~ 5``.
-* Horizontal star, ``P0 = P1 = g`` load: ``Q(0)`` is ``g P vz / (p sqrt(3)/2)``
-  and ``F_z = F_injected (1 - p^-2)`` exactly: near the isotropic point
-  the outgoing chains cancel almost all of the injected force (and the
-  response has tails of range ``~ D / c``, which the window covers).
-* The low-q constants (:func:`dfcn.spectrum.low_q`) agree with Eq. hab and
-  Eq. vab, and ``c^2 = nu2``.
+* away from ``p = 1`` (``D <= 8``, Eq. hab / Eq. vab): the trapezoid rule
+  on the ladder ``h = 2^-k``, ``h`` from the response's extent (peaks at
+  ``c_j z`` of variance ``2 D_j z``, Eq. responselargez) and the ``x`` asked
+  for; its error is exactly the periodic images (Poisson summation),
+  estimated by ``|p_h - p_2h|``; sums by an exact chirp-z transform
+  (:mod:`dfcn._czt`);
+* near and at ``p = 1`` (``D > 8``): composite Gauss-Kronrod panels graded
+  geometrically down to ``c / D`` (the scale of the slow pair's change from
+  ``-D q^2 + i c q``, Eq. kab, to ``~ -|q|``), with ``|K21 - G10|`` at every
+  ``x`` as the quadrature error (:mod:`dfcn._graded`): no images, so the
+  slow tails of range ``D / c`` (algebraic at ``p = 1``) cost nothing.
 
-``p = 1`` (isotropic fixed point) is refused: there ``D`` is infinite, the
-slow branches are ``kappa ~ -|q|`` (non-analytic at ``q = 0``) and the
-response has no diffusive regime (and, by the formula above, no net force
-for the horizontal star).  ``p < 1`` is refused: the slow pair grows with
-depth (``D < 0``), so the two force-carrying modes are excluded and the
-decaying response could carry no force at all.
+Both cut the integral where the rigorous envelope of the three stresses,
+``max_s sum_nm |w_sn V_nm c_m| exp(Re kappa_m z)`` (Eq. stresstensor), has a
+tail below the target, checked on samples up to where the load's transform
+is ``1e-312`` of its peak.
+
+Accuracy contract
+-----------------
+``Response.error_estimate`` bounds ``max_x`` of the absolute error of the
+three stresses relative to ``max_x |sigma_zz|`` at each depth (quadrature or
+images + truncation + rounding); it meets ``rtol`` unless rounding or the
+node budget forbid, and then reports what was reached.  Refused with a
+``ValueError`` naming the range: ``p < 1`` (no decaying response carries
+force), ``0 < A < 1e-7`` (the slow scale is below the eigen-solves'
+rounding; ``p = 1`` itself is computed), ``|x|, z > 1e9``, load widths
+outside ``[1e-6, 1e6]``.  Findings and the measured costs: ``docs/response.md``.
 """
 
 from __future__ import annotations
@@ -113,7 +60,6 @@ from __future__ import annotations
 import math
 import types
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -122,9 +68,11 @@ from scipy import special
 
 from . import _graded
 from ._checks import real_array, real_scalar
+# (_czt_plan_cached is imported so that clearing this module's caches, as
+# the benchmarks do for cold timings, clears the chirp-z plans too)
+from ._czt import _czt_plan_cached, _is_uniform, _period_sum, _sum  # noqa: F401
 from .fixed import FixedPoint, fixed_point
 from .linear import fourier_operator
-from .slab import _two_product
 from .spectrum import _low_q, check_conditioning, decaying_modes
 from .star import as_star, stress
 
@@ -1288,151 +1236,6 @@ def _tails(E, q):
     seg = (E[:, 1:] + E[:, :-1]) * np.diff(q)          # 2 x trapezoid
     T[:, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1] / np.pi
     return T
-
-
-def _is_uniform(x):
-    """Whether ``x_j = x_0 + j dx`` to rounding (then chirp-z sums apply)."""
-    if x.size < 16:
-        return False
-    dx = (x[-1] - x[0]) / (x.size - 1)
-    grid = x[0] + np.arange(x.size) * dx
-    return bool(dx > 0 and np.all(np.abs(x - grid)
-                                  <= 4 * _EPS * np.abs(x).max()))
-
-
-# 2 pi = _C1 + _C2 + _C3 (Cody-Waite): _C1 has 20 fractional bits (23 in
-# all), so n * _C1 is exact for |n| < 2^30 (phases up to 6e9 rad); _C2 is
-# the exact rest of fl(2 pi) and _C3 = 2 pi - fl(2 pi).
-_C1 = math.ldexp(math.floor(math.ldexp(2 * math.pi, 20)), -20)
-_C2 = 2 * math.pi - _C1
-_C3 = 2.4492935982947064e-16
-
-
-def _chirp(t, k):
-    """``exp(i t k^2)`` for integers ``k``, accurate to rounding for any size
-    of the phase: ``t k^2`` is formed exactly as a double-double (Dekker) and
-    reduced modulo ``2 pi`` before the exponential."""
-    K = k.astype(float)
-    K *= K                                           # exact below 2^53
-    if K.size and K.max() < 2.0 ** 22 and abs(t) < 1e300:
-        # t = t_hi + t_lo with t_hi on 31 bits: t_hi K is exact and the
-        # rounding of t_lo K is 2^-31 of the phase times eps.
-        e = math.frexp(t)[1]
-        t_hi = math.ldexp(round(math.ldexp(t, 31 - e)), e - 31)
-        p = t_hi * K
-        err = (t - t_hi) * K
-    else:
-        p, err = _two_product(t, K)
-    nq = np.rint(p * (1 / (2 * math.pi)))
-    r = ((p - nq * _C1) - nq * _C2) - nq * _C3 + err
-    out = np.empty(r.shape, complex)
-    np.cos(r, out=out.real)
-    np.sin(r, out=out.imag)
-    return out
-
-
-def _czt_plan(theta, offset, n, m):
-    """Chirps and kernel transform of :func:`_czt_real`; small plans are
-    cached (the app evaluates many depths on the same ``x`` and steps)."""
-    length = sp_fft.next_fast_len(m + 2 * n - 2, real=False)
-    ncap = (length - m + 2) // 2        # every n up to ncap shares the plan
-    if length <= 1 << 16:
-        return _czt_plan_cached(theta, offset, ncap, m, length)
-    return _czt_plan_build(theta, offset, ncap, m, length)
-
-
-def _czt_plan_build(theta, offset, ncap, m, length):
-    chirp = _chirp(theta / 2, np.arange(m + ncap - 1))
-    # e^{i j offset}: the phase j * offset is the q x of the sum, formed
-    # directly, so it carries only the rounding of x itself.
-    e = np.exp(1j * offset * np.arange(ncap))
-    # Halved for j != 0 (the two halves of Re F, see _czt_real).
-    pre = chirp[:ncap] * e
-    pre[1:] *= 0.5
-    pre_neg = np.conj(e)
-    pre_neg *= chirp[:ncap]
-    pre_neg *= 0.5
-    v = np.conj(chirp)
-    kernel = np.zeros(length, complex)
-    kernel[:m + ncap - 1] = v                        # lags 0 .. m + ncap - 2
-    kernel[length - ncap + 1:] = v[ncap - 1:0:-1]    # lags -(ncap - 1) .. -1
-    kernel = sp_fft.fft(kernel, overwrite_x=True)
-    post = chirp[:m].copy()
-    for arr in (pre, pre_neg, kernel, post):
-        arr.flags.writeable = False
-    return length, ncap, pre, pre_neg, kernel, post
-
-
-_czt_plan_cached = lru_cache(maxsize=64)(_czt_plan_build)
-
-
-def _czt_real(a, theta, offset, m):
-    """``Re sum_j a_j exp(i j (offset + k theta))`` for ``k < m`` (last axis).
-
-    Two real results per complex transform: ``Re F_a = sum_{|j| < n}
-    at_j e^{i j t}`` with ``at_j = a_j / 2``, ``at_{-j} = conj(a_j) / 2``
-    (``at_0 = Re a_0``) is real, so rows ``a, b`` are summed together as
-    ``at + i bt`` and read off as the real and imaginary parts.  Bluestein:
-    ``j k = (j^2 + k^2 - (k - j)^2) / 2`` turns the sum into a convolution,
-    done by FFT; the chirps come from :func:`_chirp`, so the result is
-    accurate to ``~ eps log(n + m) sum |a|`` however large the grid
-    (``scipy.signal.czt`` loses ``~ eps theta (n + m)^2`` instead).
-    """
-    shape, n = a.shape[:-1], a.shape[-1]
-    a = a.reshape(-1, n)
-    r = a.shape[0]
-    length, ncap, pre, pre_neg, kernel, post = _czt_plan(float(theta),
-                                                         float(offset), n, m)
-    if r % 2:
-        a = np.concatenate([a, np.zeros((1, n), complex)])
-    A, Bb = a[0::2], a[1::2]
-    o = ncap - 1                                     # index of j = 0
-    U = np.zeros((A.shape[0], length), complex)
-    U[:, o] = (A[:, 0].real + 1j * Bb[:, 0].real) * pre[0]
-    U[:, o + 1:o + n] = (A[:, 1:] + 1j * Bb[:, 1:]) * pre[1:n]
-    U[:, o - n + 1:o] = ((np.conj(A[:, 1:]) + 1j * np.conj(Bb[:, 1:]))
-                         * pre_neg[1:n])[:, ::-1]
-    F = sp_fft.fft(U, axis=-1, overwrite_x=True)
-    F *= kernel
-    G = sp_fft.ifft(F, axis=-1, overwrite_x=True)[:, o:o + m] * post
-    out = np.empty((2 * G.shape[0], m))
-    out[0::2], out[1::2] = G.real, G.imag
-    return out[:r].reshape(shape + (m,))
-
-
-def _period_sum(a, N):
-    """``Re sum_j a_j exp(2 pi i j k / N)`` for ``k < N`` (one period of the
-    trapezoid sum, ``x_k = k L / N``): the nodes folded modulo ``N``, one
-    inverse FFT."""
-    n = a.shape[-1]
-    if n > N:
-        pad = -n % N
-        a = np.concatenate([a, np.zeros(a.shape[:-1] + (pad,), complex)], axis=-1)
-        a = a.reshape(a.shape[:-1] + (-1, N)).sum(axis=-2)
-    return sp_fft.ifft(a, n=N, axis=-1).real * N
-
-
-def _sum(a, h, x, uniform):
-    """Re sum_j a_j exp(i j h x) along the last axis, evaluated at x.
-
-    ``a`` has shape (..., n); returns (..., len(x)).  Uniform ``x``: one
-    accurate packed chirp-z transform (:func:`_czt_real`); otherwise (and
-    for the rare grids whose chirp phases exceed the exact reduction of
-    :func:`_chirp`) a direct sum, in blocks of ``x``.
-    """
-    n = a.shape[-1]
-    if uniform:
-        dx = (x[-1] - x[0]) / (x.size - 1)
-        # The chirp reduction is exact while t k^2 / 2 pi < 2^30 (_chirp).
-        if h * dx / 2 * (2 * n + x.size) ** 2 < 2 * math.pi * 2.0 ** 29:
-            return _czt_real(a, h * dx, h * x[0], x.size)
-    out = np.empty(a.shape[:-1] + (x.size,))
-    mb = max(1, 2_000_000 // max(n, 1))
-    qn = h * np.arange(n)
-    for j in range(0, x.size, mb):
-        E = np.exp(1j * np.outer(qn, x[j:j + mb]))
-        out[..., j:j + mb] = (a @ E).real
-    return out
 
 
 # ---------------------------------------------------------------------------

@@ -251,8 +251,7 @@ def test_uniform_and_scattered_x_agree(hh):
 def test_chirp_z_sum_accurate_on_large_grids():
     """The Bluestein sum with exactly reduced chirps matches the direct sum
     to rounding on a 20000-node grid (scipy.signal.czt loses ~1e-11 here)."""
-    import sys
-    mod = sys.modules["dfcn.response"]
+    from dfcn import _czt as mod
     rng = np.random.default_rng(3)
     a = rng.normal(size=(2, 20000)) + 1j * rng.normal(size=(2, 20000))
     x = np.linspace(-37.0, 41.0, 500)
@@ -704,10 +703,15 @@ def _module():
     return sys.modules["dfcn.response"]
 
 
+def _czt():
+    from dfcn import _czt
+    return _czt
+
+
 @pytest.mark.parametrize("rows,n,m", [(1, 7, 40), (3, 200, 333), (9, 79, 1000)])
 def test_packed_chirp_z_sum_matches_direct(rows, n, m):
     """Two real sums per complex transform (odd row counts, complex a_0)."""
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(rows + n)
     a = rng.normal(size=(rows, n)) + 1j * rng.normal(size=(rows, n))
     x = np.linspace(-13.0, 29.0, m)
@@ -721,7 +725,7 @@ def test_packed_chirp_z_sum_matches_direct(rows, n, m):
 def test_step_2h_field_is_the_half_period_shift():
     """p_h - p_2h = -Re sum (-1)^j a_j e^{i j h x} (what the alias estimate
     evaluates): the step-2h trapezoid sum is p_h(x) + p_h(x + pi / h)."""
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(7)
     n, h = 64, 0.125
     a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
@@ -737,7 +741,7 @@ def test_step_2h_field_is_the_half_period_shift():
 
 @pytest.mark.parametrize("n,N", [(50, 64), (300, 64)])
 def test_period_sum_matches_direct(n, N):
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(n)
     a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
     k = np.arange(N)
@@ -835,7 +839,7 @@ def test_scale_probes_cover_a_support_off_the_x_range():
 def test_chirp_phases_exact_against_mpmath(t, kmax):
     """exp(i t k^2) to rounding for phases up to 5e4 rad, on both the split
     (k^2 < 2^22) and the double-double (larger k) paths."""
-    mod = _module()
+    mod = _czt()
     k = np.arange(kmax)
     got = mod._chirp(t, k)
     sample = np.unique(np.r_[0, 1, 7, np.linspace(0, kmax - 1, 40).astype(int)])

@@ -196,3 +196,110 @@ def test_low_q_form_refused_at_p_1():
                            "infinite"):
             f()
     assert ResponseSolver("horizontal", 1.0, HH).branches is None
+
+
+@pytest.mark.parametrize("star,load", [("vertical", V0), (-0.3, GaussianLoad(
+    {0: 1.0, 5: 0.5}, 0.2)), ("horizontal", GaussianLoad({0: 1.0}, 0.3))])
+def test_no_net_force_at_p_1(star, load):
+    s = ResponseSolver(star, 1.0, load)
+    assert abs(s.force_z) < 1e-14 and abs(s.force_x) < 1e-14
+
+
+# ---------------------------------------------------------------------------
+# What the explorer asks: the response's own extent, a cost hint
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("p", [3.0, 1.001, 1.0])
+@pytest.mark.parametrize("z", [0.0, 1.0, 30.0])
+def test_extent_frames_the_field(p, z):
+    """Inside [lo, hi] the field reaches every value above fraction * peak;
+    outside it (checked on a wide independent grid) it stays below."""
+    s = ResponseSolver("horizontal", p, HH)
+    e = s.extent(z, fraction=0.02)
+    assert e.lo < e.x_peak < e.hi or e.lo <= e.x_peak <= e.hi
+    wide = max(5 * (e.hi - e.lo), 20.0)
+    x = np.linspace(-wide, wide, 4001)
+    r = s.evaluate(x, z, fields="sigma_zz")
+    a = np.abs(r.sigma_zz)
+    assert a.max() == pytest.approx(e.peak, rel=1e-3)
+    out = (x < e.lo) | (x > e.hi)
+    assert a[out].max() < 0.02 * e.peak
+    assert a[~out].max() >= 0.02 * e.peak
+    # the window is not set by the slow tail (+-330 at p = 1.001 before)
+    assert e.hi - e.lo < 10 * (z + 3)
+    assert 0 <= e.tail < 0.02 and (e.tail_x < e.lo or e.tail_x > e.hi)
+    assert e.tail_range == (math.inf if p == 1.0 else
+                            pytest.approx(float(s._tail_range)))
+
+
+def test_extent_value_errors():
+    s = ResponseSolver("horizontal", 3.0, HH)
+    with pytest.raises(ValueError, match=r"fraction must be in \(0, 0.5\]"):
+        s.extent(1.0, fraction=0.0)
+    with pytest.raises(ValueError, match="z must be >= 0"):
+        s.extent(-1.0)
+
+
+def test_cost_hint():
+    """Method and slowness predicted without computing: a cold call at
+    p = 1.0001 is not slow any more; a trapezoid grid over a wide x range at
+    a narrow load is, and says why."""
+    x = np.linspace(-8.0, 8.0, 1000)
+    for p, method in ((3.0, "trapezoid"), (1.0001, "graded"), (1.0, "graded")):
+        h = ResponseSolver("horizontal", p, HH).cost(x, 1.0)
+        assert h.method == method and not h.slow and h.reason == ""
+        assert 10 < h.nodes < 5000
+    s = ResponseSolver("vertical", 2.0, GaussianLoad({0: 1.0}, 0.01))
+    h = s.cost(np.linspace(-3000.0, 3000.0, 2001), np.linspace(0.0, 10.0, 50))
+    assert h.slow and "wavenumber nodes" in h.reason
+
+
+# ---------------------------------------------------------------------------
+# Issue 17: a finite correct result or a ValueError naming the range
+# ---------------------------------------------------------------------------
+
+def test_huge_amplitudes_scale_exactly():
+    """The response is linear in the amplitudes: 1e308 gives 1e308 times the
+    unit response (no NaN, no warning), beyond double range a ValueError."""
+    import warnings
+    x = [0.0, 1.0]
+    unit = response("horizontal", 3.0, GaussianLoad({0: 1.0, 1: 1.0}, 0.63), x, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        big = response("horizontal", 3.0, GaussianLoad({0: 1e300, 1: 1e300}, 0.63),
+                       x, 1.0)
+        neg = response("horizontal", 3.0, GaussianLoad({0: -1e308}, 0.63), x, 1.0)
+    np.testing.assert_allclose(big.sigma_zz, 1e300 * unit.sigma_zz, rtol=1e-12)
+    assert big.force_z == pytest.approx(1e300 * unit.force_z, rel=1e-12)
+    assert np.all(np.isfinite(neg.sigma_zz)) and neg.force_z < 0
+    with pytest.raises(ValueError, match="amplitudes are too large"):
+        response("horizontal", 3.0, GaussianLoad({0: 1e308, 1: 1e308}, 0.63),
+                 x, 0.0)
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(x=[1e308, -1e308]), r"x must satisfy \|x\| <= 1e\+09"),
+    (dict(z=1e308), r"z must satisfy \|z\| <= 1e\+09"),
+    (dict(load=GaussianLoad({0: 1.0}, 1e-320)),
+     r"load width must be in \[1e-06, 1e\+06\]"),
+    (dict(load=GaussianLoad({0: 1.0}, 1e308)),
+     r"load width must be in \[1e-06, 1e\+06\]"),
+    (dict(p=0.5), "p must be >= 1"),
+])
+def test_out_of_range_inputs_name_the_range(kw, match):
+    a = dict(star="horizontal", p=3.0, load=HH, x=[0.0, 1.0], z=1.0)
+    a.update(kw)
+    with pytest.raises(ValueError, match=match):
+        response(a["star"], a["p"], a["load"], a["x"], a["z"])
+
+
+def test_many_depths_in_blocks():
+    """Depths beyond one block: the same values as block by block, memory
+    bounded by the result (1e6 depths were a 3.8 GiB intermediate)."""
+    s = ResponseSolver("horizontal", 3.0, HH)
+    z = np.linspace(0.0, 20.0, 2500)
+    r = s.evaluate([0.0, 0.5], z, fields="sigma_zz")
+    assert r.sigma_zz.shape == (2500, 2) and r.error_estimate.shape == (2500,)
+    part = s.evaluate([0.0, 0.5], z[1024:2048], fields="sigma_zz")
+    np.testing.assert_array_equal(r.sigma_zz[1024:2048], part.sigma_zz)
+    assert np.all(r.error_estimate <= 1e-6)
