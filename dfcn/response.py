@@ -483,7 +483,8 @@ class ResponseSolver:
     ----------
     star : Star or str or float
     p : float, optional
-        ``P1 > 1`` of the unsheared fixed line.
+        ``P1 >= 1`` of the unsheared fixed line (``p = 1``: the isotropic
+        point).
     load : GaussianLoad
     rtol : float, default 1e-6
         Target of :attr:`Response.error_estimate`, in ``[1e-12, 1e-1]``.
@@ -494,8 +495,15 @@ class ResponseSolver:
     Attributes
     ----------
     fixed_point : FixedPoint
-    branches : SlowBranches
-        Slopes ``c_j`` and diffusion constants ``D_j`` of the two peaks.
+    branches : SlowBranches or None
+        Slopes ``c_j`` and diffusion constants ``D_j`` of the two peaks
+        (``None`` at the isotropic point, where the low-q form does not
+        exist).
+    isotropic : bool
+        ``p = 1`` (anisotropy 0).
+    graded : bool
+        Whether the graded Gauss-Kronrod rule is used (near and at
+        ``p = 1``, ``D > 8``) rather than the trapezoid rule.
     force_z, force_x : float
         Total forces ``int sigma_zz dx``, ``int sigma_xz dx`` (exact, q = 0).
 
@@ -875,6 +883,9 @@ class ResponseSolver:
 
     def evaluate(self, x, z, *, fields="all"):
         """The response at points ``x`` and depths ``z`` (see :func:`response`)."""
+        if not isinstance(fields, str):
+            raise TypeError(f"fields must be 'all' or 'sigma_zz' (a str); got "
+                            f"{type(fields).__name__}")
         if fields not in _FIELDS:
             raise ValueError(f"fields must be 'all' or 'sigma_zz'; got {fields!r}")
         zz_only = fields == "sigma_zz"
@@ -1007,14 +1018,15 @@ class ResponseSolver:
         iz = slice(None) if np.ndim(z_in) else 0
         ix = slice(None) if np.ndim(x_in) else 0
         if self._amp_scale != 1.0:
-            with np.errstate(over="ignore"):
+            with np.errstate(over="ignore", invalid="ignore"):
                 P = P * self._amp_scale
-            if not np.all(np.isfinite(P)):
+                sig = None if zz_only else stress(self.star, P)
+            if not (np.all(np.isfinite(P)) and (sig is None or np.all(
+                    np.isfinite([sig.sigma_zz, sig.sigma_xx, sig.sigma_xz])))):
                 raise ValueError(
                     "the load's amplitudes are too large: the response "
-                    "overflows double precision (need max |amplitude| * "
-                    "width <~ 1e300); got amplitudes "
-                    f"{dict(self.load.amplitudes)}")
+                    "overflows double precision (need max |amplitude| <~ "
+                    f"1e307); got amplitudes {dict(self.load.amplitudes)}")
         if zz_only:
             szz, sig, P = P[0], None, None
         else:
@@ -1045,6 +1057,14 @@ class ResponseSolver:
         Returns
         -------
         Extent
+
+        Examples
+        --------
+        >>> from dfcn.response import GaussianLoad, ResponseSolver
+        >>> s = ResponseSolver("horizontal", 1.001, GaussianLoad.hhresponse())
+        >>> e = s.extent(1.0)
+        >>> print(f"[{e.lo:.1f}, {e.hi:.1f}], slow tail range {e.tail_range:.0f}")
+        [-9.2, 9.2], slow tail range 1000
         """
         z = real_scalar("z", z, low=0.0, allowed=">= 0")
         fraction = real_scalar("fraction", fraction, low=0.0, low_open=True,
@@ -1081,6 +1101,15 @@ class ResponseSolver:
         Returns
         -------
         CostHint
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from dfcn.response import GaussianLoad, ResponseSolver
+        >>> s = ResponseSolver("horizontal", 1.0001, GaussianLoad.hhresponse())
+        >>> h = s.cost(np.linspace(-8, 8, 1000), 1.0)
+        >>> h.method, h.slow
+        ('graded', False)
         """
         x = real_array("x", np.atleast_1d(x), ndim=1)
         z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
@@ -1250,7 +1279,7 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None,
     ----------
     star : Star or str or float
     p : float or None
-        ``P1 > 1`` of the unsheared fixed line (``None`` with
+        ``P1 >= 1`` of the unsheared fixed line (``None`` with
         ``anisotropy``).
     load : GaussianLoad
     x : float or array_like
@@ -1279,6 +1308,18 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None,
     A thin wrapper over :class:`ResponseSolver` (build one to evaluate many
     depths without repeating eigen-solves).  See the module docstring for
     the method (Eq. linearh, Eq. responseform).
+    
+    Examples
+    --------
+    The isotropic point, horizontal star, Fig. hhresponse load, ``z = 10``:
+
+    >>> from dfcn.response import GaussianLoad, response
+    >>> r = response("horizontal", 1.0, GaussianLoad.hhresponse(), 0.0, 10.0,
+    ...              rtol=1e-8)
+    >>> print(f"{float(r.sigma_zz):.7f}")
+    0.0036870
+    >>> bool(r.error_estimate <= 1e-8), abs(r.force_z) < 1e-14
+    (True, True)
     """
     return ResponseSolver(star, p, load, rtol, anisotropy=anisotropy,
                           tilt=tilt).evaluate(x, z, fields=fields)

@@ -273,7 +273,7 @@ def test_huge_amplitudes_scale_exactly():
     assert big.force_z == pytest.approx(1e300 * unit.force_z, rel=1e-12)
     assert np.all(np.isfinite(neg.sigma_zz)) and neg.force_z < 0
     with pytest.raises(ValueError, match="amplitudes are too large"):
-        response("horizontal", 3.0, GaussianLoad({0: 1e308, 1: 1e308}, 0.63),
+        response("horizontal", 3.0, GaussianLoad({0: 1.7e308, 1: 1.7e308}, 0.63),
                  x, 0.0)
 
 
@@ -303,3 +303,9 @@ def test_many_depths_in_blocks():
     part = s.evaluate([0.0, 0.5], z[1024:2048], fields="sigma_zz")
     np.testing.assert_array_equal(r.sigma_zz[1024:2048], part.sigma_zz)
     assert np.all(r.error_estimate <= 1e-6)
+
+
+def test_fields_of_the_wrong_type():
+    with pytest.raises(TypeError, match=r"fields must be 'all' or 'sigma_zz' "
+                       r"\(a str\); got ndarray"):
+        response("horizontal", 3.0, HH, 0.0, 1.0, fields=np.array([1, 2]))
