@@ -91,6 +91,7 @@ _FIELDS = ("all", "sigma_zz")   # what evaluate computes
 _D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
 _A_MIN = 1e-7            # 0 < anisotropy < _A_MIN: refused (unresolvable)
 _X_MAX = 1e9             # |x|, z beyond: refused (no grid reaches them)
+_Q_NEAR = 1.0            # graded rule: plain eig below, decaying_modes above
 _Z_BLOCK = 1024          # depths evaluated at once
 _WIDTH_RANGE = (1e-6, 1e6)   # load widths the solver accepts
 
@@ -612,7 +613,8 @@ class ResponseSolver:
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
 
     def _modes_plain(self, q):
-        """:meth:`_modes` by plain batched eig of ``M(q)`` (Eq. linearh),
+        """:meth:`_modes` for ``q >= 1``; below, plain batched eig of
+        ``M(q)`` (Eq. linearh),
         for the graded rule, and ``||M||_F / sep`` (n,), ``sep`` the distance
         of the decaying roots from the others: the relative rounding of the
         decaying subspace in units of eps.
@@ -623,6 +625,20 @@ class ResponseSolver:
         more than the whole rule).  Rows where the Bauer-Fike radius of eig
         reaches the sign of a real part are in doubt (only at q within
         ~1e-8 of 0, close to p = 1): they take the accurate path."""
+        far = q >= _Q_NEAR
+        if far.any():
+            # Away from q = 0 the decaying roots are well separated from
+            # the rest: the (faster, batched) path of decaying_modes.
+            kf, Bf = self._modes(q[far])
+            if far.all():
+                return kf, Bf, np.full(q.size, 100.0)
+            kn, Bn, cn = self._modes_plain(q[~far])
+            kappa = np.empty((q.size,) + kf.shape[1:], complex)
+            B = np.empty((q.size,) + Bf.shape[1:], complex)
+            cond = np.full(q.size, 100.0)
+            kappa[far], B[far] = kf, Bf
+            kappa[~far], B[~far], cond[~far] = kn, Bn, cn
+            return kappa, B, cond
         m = self.top.size
         out_k = np.empty((q.size, m), complex)
         out_B = np.empty((q.size, 6, m), complex)
