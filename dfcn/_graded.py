@@ -10,19 +10,20 @@ integral
     p(x, z) = (1/pi) Re int_0^q_cut exp(i q x) Q(q, z) dq
 
 is done by composite 21-point Gauss-Kronrod panels on dyadic breakpoints:
-geometric panels ``[2^-(j+1), 2^-j]`` from ``2^-m0 <= delta / 4``
+geometric panels ``[2^-(j+2), 2^-j]`` from ``2^-m0 <= delta / 4``
 (``delta = c / D``; at ``p = 1`` there is no such scale: the integrand is
-analytic on the closed half-line) up to the uniform width ``2^-k`` set by
-the phase ``q max|x|`` and the depth, then uniform panels up to the cut.
-There is no periodic image, so the error is the quadrature error on the
-panels plus the truncation beyond ``q_cut``; the first is bounded by
-``|K21 - G10|`` (evaluated at every ``x`` asked for, on the same nodes,
-as one more row of the sums), the second by the doubled envelope tail of
-the trapezoid solver (samples at the panel nodes and at the dyadic
-``q = 2^e`` beyond).  Both are checked a posteriori and the panels refined
-(every panel split in ``2^level`` parts) or extended where they miss.
-Every breakpoint is dyadic, so the eigen-data of a panel are computed once
-and shared by all depths and refinements that use it.
+analytic on the closed half-line) up to a coarse uniform width set by the
+phase ``q (|x| + s z)``, then uniform panels up to the cut; panels are
+split where a proxy of their error (``|K21 - G10|`` at the ends and middle
+of the x range) exceeds their share of the tolerance.  There is no periodic
+image, so the error is the quadrature error on the panels plus the
+truncation beyond ``q_cut`` plus rounding; the first is estimated by the
+global ``|K21 - G10|`` (at every ``x`` asked for, on the same nodes, as one
+more row of the sums), the second by the doubled envelope tail (samples at
+the panel nodes and at the dyadic ``q = 2^e`` beyond), the third includes
+the eigen-data's ``eps ||M|| / sep``.  Where the global estimate misses, every
+panel is split once more (at most twice).  Every breakpoint is dyadic, so
+the eigen-data of a panel are computed once and shared by all depths.
 """
 
 from __future__ import annotations
@@ -175,8 +176,8 @@ class PanelStore:
     def samples(self, qs):
         """Re kappa (n, m) and the moduli (n, 3, m) at stored samples."""
         d = [self._samples[float(v)] for v in qs]
-        m = self._data[next(iter(self._data))][0].shape[-1] if not d else None
         if not d:
+            m = next(iter(self._data.values()))[0].shape[-1]
             return np.empty((0, m)), np.empty((0, 3, m))
         return (np.stack([t[0].real for t in d]),
                 np.stack([t[2] for t in d]))
@@ -322,7 +323,7 @@ class GradedRule:
             # difference is rounding, which splitting cannot reduce.
             used = np.arange(edges.size - 1)[None] <= cut[:, None]
             Ip = (d["env"] * d["wk"]).reshape(z.size, -1, 21).sum(axis=2) / np.pi
-            Ic = (d["env"] * (d["wk"] * d["cond"])).reshape(
+            Ic = (np.abs(d["f"]).max(axis=1) * (d["wk"] * d["cond"])).reshape(
                 z.size, -1, 21).sum(axis=2) / np.pi
             frac = 0.5 * (np.diff(edges)[None] / edges[cut + 1][:, None]
                           + Ip / np.maximum((Ip * used).sum(axis=1), 1e-300)[:, None])
@@ -423,6 +424,10 @@ class GradedRule:
             pr = np.einsum("cq,cqp->cp", sg[sl, 0, :nu] * wkm[sl], ph).real
             scale[sl] = np.maximum(np.abs(szz).max(axis=1), np.abs(pr).max(axis=1))
             l1 = np.abs(a[:, :nf]).sum(axis=2).max(axis=1)
-            lb = (env[sl, :nu] * wkm[sl] * (100 + d["cond"][:nu])).sum(axis=1)
-            noise[sl] = _EPS * (2 * qcut[sl] * xabs + 32) * l1 + _EPS * lb
+            # Rounding: of the phases and sums; of V c (100 eps of the
+            # envelope); of the decaying subspace (eps cond of the field).
+            lb = (env[sl, :nu] * wkm[sl]).sum(axis=1)
+            lc = (np.abs(f[sl, :, :nu]).max(axis=1) * wkm[sl]
+                  * d["cond"][:nu]).sum(axis=1)
+            noise[sl] = _EPS * ((2 * qcut[sl] * xabs + 32) * l1 + 100 * lb + lc)
         return P, quad, tail, noise, scale, qcut, widest
