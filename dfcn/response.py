@@ -3,109 +3,56 @@
 A low density of extra chains is injected at the top surface ``z = 0``
 along some of the top-entering directions, ``p_i(x, 0) = a_i exp(-(x/w)^2)``
 (:class:`GaussianLoad`), and the linearised Eq. discretemaster about a
-uniform fixed point is solved in the half-plane ``z >= 0`` with all
-perturbations decaying as ``z -> inf``.
+uniform fixed point (``p >= 1``, the isotropic point ``p = 1`` included) is
+solved in the half-plane ``z >= 0`` with all perturbations decaying as
+``z -> inf``.
 
 Method
 ------
-With ``Q(q, z) = int p(x, z) exp(-i q x) dx`` each Fourier mode obeys
-Eq. linearh.  Only the ``m = len(star.top)`` decaying eigenmodes
-(``Re kappa_j < 0``, :func:`dfcn.spectrum.decaying_modes`) may appear, and
-their amplitudes follow from the ``m`` entering components (for
-``rtol >= 1e-8`` from plain batched eig, ``decaying_modes(polish=False)``:
-its absolute error ``~ eps ||M||`` in ``kappa`` is a relative
-``~ z eps ||M||`` in the field)::
+Each Fourier mode obeys Eq. linearh; only the ``m = len(star.top)``
+decaying eigenmodes may appear, their amplitudes fixed by the entering
+components::
 
     Q(q, z) = V(q) diag(exp(kappa_j(q) z)) c(q),   V_top(q) c(q) = g_top(q),
 
-with ``g_i(q) = a_i w sqrt(pi) exp(-q^2 w^2 / 4)`` the load's transform.
-Because ``M(-q) = conj(M(q))`` the field is real and
+``g_i(q) = a_i w sqrt(pi) exp(-q^2 w^2 / 4)``, and (Eq. responseform without
+assuming the ``x -> -x`` symmetry)
 
-    p(x, z) = (1/pi) Re int_0^inf exp(i q x) Q(q, z) dq,
+    p(x, z) = (1/pi) Re int_0^inf exp(i q x) Q(q, z) dq.
 
-which is Eq. responseform without assuming the ``x -> -x`` symmetry (so it
-holds for rotated stars and sheared fixed points too).  At ``q = 0`` the two
-slow modes become neutral (force balance); there the decaying subspace is
-the null space ``span{P_n vz_n, P_n vx_n}`` of the Jacobian plus the fast
-decaying eigenvectors, which gives ``Q(0, z)`` exactly and with it the total
-forces ``F_z = int sigma_zz dx = sum_n vz_n^2 Q_n(0)`` and
-``F_x = int sigma_xz dx``, independent of depth.
+At ``q = 0`` the decaying subspace is the null space ``span{P vz, P vx}``
+plus the fast decaying modes: ``Q(0)`` exactly, hence the forces
+``F_z = int sigma_zz dx`` and ``F_x = int sigma_xz dx`` (force balance).
 
-Quadrature
-----------
-The integral is the trapezoid rule on the full line with step ``h``. By
-Poisson summation its error is exactly the sum of periodic images
-``sum_{k != 0} p(x + 2 pi k / h)``, so ``h`` is chosen from the extent of
-the response at depth ``z`` (peaks at ``x = c_j z`` of variance ``2 D_j z``,
-Eq. responselargez, the load width, a short-range margin and, near
-``p = 1``, the range ``D / c`` of a sign-changing slow tail, see
-``_support``) and from the ``x`` range asked for. The steps form the ladder
-``h = 2^-k`` so that grids nest and the spectral data are cached and shared
-between depths. The cut-off ``q_max`` is taken where the rigorous envelope
-of the three stresses, ``max_s sum_nj |w_sn V_nj c_j| exp(Re kappa_j z)``
-(``w_sn`` the weights of Eq. stresstensor; the envelope of the ``P_n`` alone
-could be 3 times smaller), has a negligible tail: the trapezoid rule
-(doubled) on the grid nodes, then on a few samples past the grid's end
-(nodes ``end + 2^i`` up to twice the end) and on the dyadic ``q = 2^e`` up
-to where the load's transform is ``1e-312`` of its peak. Every sample is an
-exact dyadic number, so the samples and the grids share their eigen-solves.
-A cold evaluation usually needs ONE eigen call: the grid up to an a priori
-cut-off (a model envelope from the ``q = 0`` data, the load's Gaussian and
-the decay ``exp(-z min(D q^2, r))``, ``r`` the large-q rate
-``min_n (1 + P_{n+2} + P_{n-2}) / vz_n`` of the slowest decaying mode) with
-its end samples and the dyadic samples, about 15 wavenumbers beyond the
-grid. Where that guess is short (intermediate depths, near-isotropic ``p``),
-the crossing is predicted from a Gaussian-in-``q^2`` model of the samples
-and the grid extended once more. Both choices are checked a posteriori: the
-field is also formed with step ``2 h`` (every other node, no new
-eigen-solves), whose images lie at half the distance, and ``|p_h - p_2h|``
-(an over-estimate of the images of ``p_h``) plus the envelope tail is the
-reported error; if it exceeds the tolerance the step is halved. ``p_2h``
-needs no second sum: ``p_2h(x) = p_h(x) + p_h(x + pi / h)``, so
-``p_h - p_2h`` is the same sum with coefficients ``-(-1)^j a_j``. For
-uniformly spaced ``x`` the sums are chirp-z (Bluestein) transforms,
-``O((N + n_x) log)``, two real sums per complex transform, with the chirp
-phases reduced exactly (``scipy.signal.czt`` loses 1e-12 .. 1e-11 of
-``sum |a|`` on grids of 10^3 .. 10^4 nodes); otherwise direct sums. The
-scale ``max |sigma_zz|`` is probed on a whole period by one FFT.
+Two wavenumber rules (engines beside this module):
 
-Findings on the paper (computed)
---------------------------------
-* The paper's recipe, ``q = (n - 1/2) 0.01``, ``n <= 1000``, has images at
-  distance ``2 pi / 0.01 = 628`` and so aliases once the response spans that
-  (``2 c z ~ 628`` at ``z ~ 540`` for the horizontal star, earlier counting
-  the peak widths); and it truncates at ``q = 10``, which cannot represent
-  the vertical loads of width 0.09 of Eq. vpertchoices (their transform is
-  still ``exp(-0.2) = 0.82`` of its peak there).  For Fig. hhresponse at
-  ``z = 1`` its error is ``1.0e-6`` of ``max sigma_zz``.
-* Eq. vpertchoices (vertical star, ``p = 2``): both loads put the same
-  ``sigma_zz`` into the ENTERING chains at ``z = 0`` (``1 * eps`` and
-  ``2 * (1/2)^2 * 2 eps``, equal to rounding), and the total
-  ``sigma_zz(x, 0)`` profiles are close (max difference 2.3% of the peak:
-  0.955 vs 0.978), but not equal: the outgoing chains answer differently.
-  ``sigma_xx(0)`` differs by a factor 55 (0.056 vs 3.06) and the total
-  forces by 11%: ``F_z = 0.14431`` (``P0`` load) and ``0.16153``
-  (``P1 = P5``) against ``0.15952`` injected.  So "the same profile for
-  sigma_zz(0)" holds for the injected chains (and roughly for the total
-  profile), not for the total force.  Normalised by their forces the two
-  responses differ by 9% of the peak at ``z = 20`` and 1.8% at ``z = 400``
-  (Fig. hvresponse).
-* Fig. hvcontour is reproduced with ``p = 2`` (the ``p`` of
-  Fig. hvspectrum): small side peaks for ``z < 0.6``, a single central peak
-  of ``sigma_zz`` for ``0.62 <= z <= 4.4``, two peaks from ``z ~ 5``.
-* Horizontal star, ``P0 = P1 = g`` load: ``Q(0)`` is ``g P vz / (p sqrt(3)/2)``
-  and ``F_z = F_injected (1 - p^-2)`` exactly: near the isotropic point
-  the outgoing chains cancel almost all of the injected force (and the
-  response has tails of range ``~ D / c``, which the window covers).
-* The low-q constants (:func:`dfcn.spectrum.low_q`) agree with Eq. hab and
-  Eq. vab, and ``c^2 = nu2``.
+* away from ``p = 1`` (``D <= 8``, Eq. hab / Eq. vab): the trapezoid rule
+  on the ladder ``h = 2^-k``, ``h`` from the response's extent (peaks at
+  ``c_j z`` of variance ``2 D_j z``, Eq. responselargez) and the ``x`` asked
+  for; its error is exactly the periodic images (Poisson summation),
+  estimated by ``|p_h - p_2h|``; sums by an exact chirp-z transform
+  (:mod:`dfcn._czt`);
+* near and at ``p = 1`` (``D > 8``): composite Gauss-Kronrod panels graded
+  geometrically down to ``c / D`` (the scale of the slow pair's change from
+  ``-D q^2 + i c q``, Eq. kab, to ``~ -|q|``), with ``|K21 - G10|`` at every
+  ``x`` as the quadrature error (:mod:`dfcn._graded`): no images, so the
+  slow tails of range ``D / c`` (algebraic at ``p = 1``) cost nothing.
 
-``p = 1`` (isotropic fixed point) is refused: there ``D`` is infinite, the
-slow branches are ``kappa ~ -|q|`` (non-analytic at ``q = 0``) and the
-response has no diffusive regime (and, by the formula above, no net force
-for the horizontal star).  ``p < 1`` is refused: the slow pair grows with
-depth (``D < 0``), so the two force-carrying modes are excluded and the
-decaying response could carry no force at all.
+Both cut the integral where the rigorous envelope of the three stresses,
+``max_s sum_nm |w_sn V_nm c_m| exp(Re kappa_m z)`` (Eq. stresstensor), has a
+tail below the target, checked on samples up to where the load's transform
+is ``1e-312`` of its peak.
+
+Accuracy contract
+-----------------
+``Response.error_estimate`` bounds ``max_x`` of the absolute error of the
+three stresses relative to ``max_x |sigma_zz|`` at each depth (quadrature or
+images + truncation + rounding); it meets ``rtol`` unless rounding or the
+node budget forbid, and then reports what was reached.  Refused with a
+``ValueError`` naming the range: ``p < 1`` (no decaying response carries
+force), ``0 < A < 1e-7`` (the slow scale is below the eigen-solves'
+rounding; ``p = 1`` itself is computed), ``|x|, z > 1e9``, load widths
+outside ``[1e-6, 1e6]``.  Findings and the measured costs: ``docs/response.md``.
 """
 
 from __future__ import annotations
@@ -113,21 +60,24 @@ from __future__ import annotations
 import math
 import types
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
 from scipy import fft as sp_fft
 from scipy import special
 
+from . import _graded
 from ._checks import real_array, real_scalar
+# (_czt_plan_cached is imported so that clearing this module's caches, as
+# the benchmarks do for cold timings, clears the chirp-z plans too)
+from ._czt import _czt_plan_cached, _is_uniform, _period_sum, _sum  # noqa: F401
 from .fixed import FixedPoint, fixed_point
 from .linear import fourier_operator
-from .slab import _two_product
 from .spectrum import _low_q, check_conditioning, decaying_modes
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
+           "Extent", "CostHint",
            "flamant", "asymptotic_response", "AsymptoticResponse",
            "SlowBranches", "slow_branches"]
 
@@ -138,6 +88,12 @@ _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth
 _MAX_NODES = 1_000_000   # q nodes of one depth (memory guard)
 _CHUNK = 4_000_000       # complex entries of Q evaluated at once
 _FIELDS = ("all", "sigma_zz")   # what evaluate computes
+_D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
+_A_MIN = 1e-7            # 0 < anisotropy < _A_MIN: refused (unresolvable)
+_X_MAX = 1e9             # |x|, z beyond: refused (no grid reaches them)
+_Q_NEAR = 1.0            # graded rule: plain eig below, decaying_modes above
+_Z_BLOCK = 1024          # depths evaluated at once
+_WIDTH_RANGE = (1e-6, 1e6)   # load widths the solver accepts
 
 
 # ---------------------------------------------------------------------------
@@ -334,27 +290,31 @@ def _fixed(star, p, anisotropy, tilt, *, check=True):
             raise ValueError("give p (> 1, P1 at the fixed point) or "
                              "anisotropy (> 0)")
         p = real_scalar("p", p, low=0.0, low_open=True,
-                        allowed="> 1 (P1 at the fixed point)")
-        if check and p == 1.0:
-            raise ValueError(
-                "p must be > 1; p = 1 is the isotropic fixed point, where the "
-                "diffusion constant D of the slow branches is infinite "
-                "(kappa ~ -|q|, no diffusive regime): no response is computed "
-                "there")
+                        allowed=">= 1 (P1 at the fixed point)")
         if check and p < 1.0:
             raise ValueError(
-                f"p must be > 1; got p = {p!r}: for p < 1 the upward chains "
+                f"p must be >= 1; got p = {p!r}: for p < 1 the upward chains "
                 "dominate and the slow branches grow with depth, so no "
                 "decaying response exists")
         fp = fixed_point(star, p)
-        return check_conditioning(fp) if check else fp
+        return _near_isotropic_check(check_conditioning(fp)) if check else fp
     if p is not None:
         raise ValueError("give either p or anisotropy (and tilt), not both")
     fp = fixed_point(star, anisotropy=anisotropy, tilt=tilt)
-    if check and fp.anisotropy == 0.0:
-        raise ValueError("anisotropy must be > 0: A = 0 is the isotropic "
-                         "fixed point (D infinite, see p = 1)")
-    return check_conditioning(fp) if check else fp
+    return _near_isotropic_check(check_conditioning(fp)) if check else fp
+
+
+def _near_isotropic_check(fp):
+    """Refuse ``0 < A < _A_MIN``: there the slow pair's scale ``c / D ~ A``
+    near ``q = 0`` is below the rounding of the eigen-solves (the fields are
+    those of ``p = 1`` to ``O(A)``)."""
+    if 0.0 < fp.anisotropy < _A_MIN:
+        raise ValueError(
+            f"the fixed point is too close to the isotropic point to resolve "
+            f"(anisotropy A = {fp.anisotropy:.3g}, p = {fp.p!r}): need A = 0 "
+            f"(p = 1 exactly) or A >= {_A_MIN:g} (|p - 1| >~ {_A_MIN:g}); the "
+            "fields differ from those at p = 1 by O(A)")
+    return fp
 
 
 # ---------------------------------------------------------------------------
@@ -407,6 +367,94 @@ class Response:
     load: GaussianLoad
 
 
+def _concat(parts, x_in, zz_only):
+    """One :class:`Response` from depth blocks (1-D ``z``)."""
+    first = parts[0]
+    cat = lambda name, axis: None if getattr(first, name) is None else \
+        np.concatenate([getattr(r, name) for r in parts], axis=axis)  # noqa: E731
+    ax = 0
+    return Response(
+        x=first.x, z=cat("z", 0),
+        P=None if zz_only else np.concatenate([r.P for r in parts], axis=1),
+        sigma_zz=cat("sigma_zz", ax), sigma_xx=cat("sigma_xx", ax),
+        sigma_xz=cat("sigma_xz", ax), error_estimate=cat("error_estimate", 0),
+        q_step=cat("q_step", 0), q_max=cat("q_max", 0), force_z=first.force_z,
+        force_x=first.force_x, fixed_point=first.fixed_point, load=first.load)
+
+
+@dataclass(frozen=True)
+class Extent:
+    """Where the response at one depth is significant (for choosing a view).
+
+    Attributes
+    ----------
+    z : float
+        The depth.
+    lo, hi : float
+        The smallest interval holding every ``x`` where
+        ``|sigma_zz| >= fraction * peak`` (the far field is 0: the load is
+        localised): the window to plot.
+    peak : float
+        ``max_x |sigma_zz|`` at that depth.
+    x_peak : float
+        Where it is reached.
+    fraction : float
+        The threshold used.
+    tail, tail_x : float
+        ``max |sigma_zz|`` outside ``[lo, hi]`` relative to ``peak``, and
+        where, on 48 points out to ``tail_reach`` beyond the window: the
+        slow tail, to report separately.
+    tail_reach : float
+        ``min(max(3 D / c, hi - lo), 8 (hi - lo))``.
+    tail_range : float
+        The range ``D / c`` of the slow tail near ``p = 1`` (``inf`` at
+        ``p = 1``, where the tails are algebraic).
+    """
+
+    z: float
+    lo: float
+    hi: float
+    peak: float
+    x_peak: float
+    fraction: float
+    tail: float
+    tail_x: float
+    tail_reach: float
+    tail_range: float
+
+
+@dataclass(frozen=True)
+class CostHint:
+    """What an :meth:`ResponseSolver.evaluate` call will cost, before it runs.
+
+    Attributes
+    ----------
+    method : str
+        ``"trapezoid"`` (alias-controlled trapezoid rule with chirp-z sums)
+        or ``"graded"`` (graded Gauss-Kronrod panels, near and at ``p = 1``).
+    nodes : int
+        Estimated wavenumber nodes (eigen-solves) of the deepest-costing
+        depth.
+    work : float
+        Estimated node-point products (``nodes * len(x)`` summed over the
+        depths for the graded rule, ``(nodes + len(x)) log`` for the
+        trapezoid rule).
+    slow : bool
+        Whether the call is expected to take more than about 0.2 s.
+    reason : str
+        Why (empty when not slow).
+    """
+
+    method: str
+    nodes: int
+    work: float
+    slow: bool
+    reason: str
+
+
+_SLOW_WORK = 2e7         # CostHint.slow above this estimated work
+
+
 class _Grid:
     """Spectral data on ``q_n = n h`` (n = 0..N-1), extended on demand;
     ``absS = sum_n |w_sn B_nm|`` (the three stresses) is kept for the
@@ -436,7 +484,8 @@ class ResponseSolver:
     ----------
     star : Star or str or float
     p : float, optional
-        ``P1 > 1`` of the unsheared fixed line.
+        ``P1 >= 1`` of the unsheared fixed line (``p = 1``: the isotropic
+        point).
     load : GaussianLoad
     rtol : float, default 1e-6
         Target of :attr:`Response.error_estimate`, in ``[1e-12, 1e-1]``.
@@ -447,8 +496,15 @@ class ResponseSolver:
     Attributes
     ----------
     fixed_point : FixedPoint
-    branches : SlowBranches
-        Slopes ``c_j`` and diffusion constants ``D_j`` of the two peaks.
+    branches : SlowBranches or None
+        Slopes ``c_j`` and diffusion constants ``D_j`` of the two peaks
+        (``None`` at the isotropic point, where the low-q form does not
+        exist).
+    isotropic : bool
+        ``p = 1`` (anisotropy 0).
+    graded : bool
+        Whether the graded Gauss-Kronrod rule is used (near and at
+        ``p = 1``, ``D > 8``) rather than the trapezoid rule.
     force_z, force_x : float
         Total forces ``int sigma_zz dx``, ``int sigma_xz dx`` (exact, q = 0).
 
@@ -473,22 +529,38 @@ class ResponseSolver:
         self.rtol = real_scalar("rtol", rtol, low=_RTOL_RANGE[0],
                                 high=_RTOL_RANGE[1])
         self.load = load
-        self.amplitudes = load.top_amplitudes(star)
+        a = load.top_amplitudes(star)
+        # The response is linear in the amplitudes: solved for a / 2^e
+        # (exact) and scaled back, so that no amplitude overflows inside.
+        self._amp_scale = math.ldexp(1.0, math.frexp(float(np.abs(a).max()))[1] - 1) \
+            if np.abs(a).max() > 1e100 else 1.0
+        self.amplitudes = a / self._amp_scale
+        w = load.width
+        if not _WIDTH_RANGE[0] <= w <= _WIDTH_RANGE[1]:
+            raise ValueError(
+                f"load width must be in [{_WIDTH_RANGE[0]:g}, "
+                f"{_WIDTH_RANGE[1]:g}] (in units of the chain length); got "
+                f"{w!r}")
         self.fixed_point = fp = _fixed(star, p, anisotropy, tilt)
         self.star = star
         self.top = np.array(star.top)
         # Plain eig's absolute accuracy ~eps ||M|| in kappa costs a relative
         # ~z eps ||M|| in the field: polish only for the tightest tolerances.
         self._polish = self.rtol < _RTOL_POLISH
-        self.branches = _slow_branches(fp)
-        if np.any(self.branches.D <= 0):
+        # At the isotropic point (A = 0) the low-q form does not exist.
+        self.isotropic = fp.anisotropy == 0.0
+        self.branches = None if self.isotropic else _slow_branches(fp)
+        if not self.isotropic and np.any(self.branches.D <= 0):
             raise ValueError(
                 "the slow branches of this fixed point grow with depth "
                 f"(D = {self.branches.D}); need the dominant chains pointing "
                 "down: p > 1, or tilt with |tilt| small enough")
-        c, D = self.branches
-        # Range D / c of the slow tail near p = 1 (see _support).
-        self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
+        if self.isotropic:
+            self._tail_range = math.inf
+        else:
+            c, D = self.branches
+            # Range D / c of the slow tail near p = 1 (see _support).
+            self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
         self._w_sig = star.stress_weights
         self._w_abs = np.abs(self._w_sig)
         self._kappa0, self._B0 = self._zero_mode()
@@ -502,7 +574,10 @@ class ResponseSolver:
         self._large_q_rate = float(np.min(
             (1 + P[(down + 2) % 6] + P[(down - 2) % 6]) / star.vz[down]))
         fz, fx = (self._w_sig[[0, 2]] @ self._B0.sum(axis=1)).real
-        self.force_z, self.force_x = float(fz), float(fx)
+        self._force = (float(fz), float(fx))
+        with np.errstate(over="ignore"):
+            self.force_z, self.force_x = (float(fz) * self._amp_scale,
+                                          float(fx) * self._amp_scale)
         # Beyond q_top the load's transform is below 1e-312 of its peak.
         q_hi = 2 * math.sqrt(720.0) / load.width
         self._e_top = math.ceil(math.log2(q_hi))
@@ -514,6 +589,15 @@ class ResponseSolver:
         self._env_re = np.empty((0, m))
         self._sparse_done = set()
         self._grids = {}
+        # Near p = 1 (D > _D_GRADED) and at p = 1: the graded rule.
+        self.graded = self.isotropic or float(self.branches.D.max()) > _D_GRADED
+        if self.graded:
+            self._rule = _graded.GradedRule(
+                _graded.PanelStore(self._modes_plain, self._moduli),
+                self._w_sig,
+                0.0 if self.isotropic else 1.0 / self._tail_range,
+                self._e_top, self._model_envelope,
+                float(np.max(np.abs(star.vx[down] / star.vz[down]))))
 
     # -- spectral data ------------------------------------------------------
 
@@ -527,6 +611,67 @@ class ResponseSolver:
         V = dm.vectors
         g = self.load._transform(self.amplitudes, dm.q)[:, :, None]
         return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
+
+    def _modes_plain(self, q):
+        """:meth:`_modes` for ``q >= 1``; below, plain batched eig of
+        ``M(q)`` (Eq. linearh),
+        for the graded rule, and ``||M||_F / sep`` (n,), ``sep`` the distance
+        of the decaying roots from the others: the relative rounding of the
+        decaying subspace in units of eps.
+
+        Absolute error ``~ eps ||M||`` in ``kappa``, enough for
+        ``rtol >= 1e-8`` (near ``q = 0`` close to ``p = 1`` the polynomial
+        roots of :func:`decaying_modes` are polished one by one, which costs
+        more than the whole rule).  Rows where the Bauer-Fike radius of eig
+        reaches the sign of a real part are in doubt (only at q within
+        ~1e-8 of 0, close to p = 1): they take the accurate path."""
+        far = q >= _Q_NEAR
+        if far.any():
+            # Away from q = 0 the decaying roots are well separated from
+            # the rest: the (faster, batched) path of decaying_modes.
+            kf, Bf = self._modes(q[far])
+            if far.all():
+                return kf, Bf, np.full(q.size, 100.0)
+            kn, Bn, cn = self._modes_plain(q[~far])
+            kappa = np.empty((q.size,) + kf.shape[1:], complex)
+            B = np.empty((q.size,) + Bf.shape[1:], complex)
+            cond = np.full(q.size, 100.0)
+            kappa[far], B[far] = kf, Bf
+            kappa[~far], B[~far], cond[~far] = kn, Bn, cn
+            return kappa, B, cond
+        m = self.top.size
+        out_k = np.empty((q.size, m), complex)
+        out_B = np.empty((q.size, 6, m), complex)
+        gap = np.empty((q.size, 2))
+        norm = np.empty(q.size)
+        sep = np.empty(q.size)
+        for s in range(0, q.size, 4096):
+            op = fourier_operator(self.fixed_point, q[s:s + 4096])
+            w, v = np.linalg.eig(op.M)
+            norm[s:s + 4096] = np.linalg.norm(op.M, axis=(1, 2))
+            order = np.argsort(w.real, axis=1)
+            ws = np.take_along_axis(w, order, axis=1)
+            # (separation of the decaying subspace from the rest)
+            sep[s:s + 4096] = np.abs(ws[:, :m, None] - ws[:, None, m:]).min(
+                axis=(1, 2))
+            gap[s:s + 4096] = np.take_along_axis(w.real, order[:, m - 1:m + 1],
+                                                 axis=1)
+            order = order[:, :m]
+            kappa = np.take_along_axis(w, order, axis=1)
+            V = op.lift @ np.take_along_axis(v, order[:, None, :], axis=2)
+            g = self.load._transform(self.amplitudes, q[s:s + 4096])[:, :, None]
+            out_k[s:s + 4096] = kappa
+            out_B[s:s + 4096] = V * _solve(V[:, self.top, :], g)[:, None, :]
+        # Where the rounding of eig may hide the sign of a real part (its
+        # Bauer-Fike radius, 1e3 * 16 eps ||M||_F, reaches a decaying root or
+        # the next one), the accurate path.
+        r = 1e3 * 16 * _EPS * norm
+        doubt = (gap[:, 0] > -r) | (gap[:, 1] < r)
+        if doubt.any():
+            out_k[doubt], out_B[doubt] = self._modes(q[doubt])
+        with np.errstate(divide="ignore"):
+            cond = np.where(sep > 0, norm / sep, np.inf)
+        return out_k, out_B, np.minimum(cond, 1.0 / _EPS)
 
     def _moduli(self, B):
         """``sum_n |w_sn B_nm|`` (..., 3, m) of ``B`` (..., 6, m): the
@@ -638,7 +783,7 @@ class ResponseSolver:
 
     def _scale_guess(self, z, lo, hi):
         """A priori (under-)estimate of max |sigma_zz| at depth z."""
-        f = max(abs(self.force_z), abs(self.force_x),
+        f = max(abs(self._force[0]), abs(self._force[1]),
                 1e-3 * np.abs(self.amplitudes).sum() * self.load.width)
         return f / (hi - lo + self.load.width)
 
@@ -754,6 +899,9 @@ class ResponseSolver:
 
     def evaluate(self, x, z, *, fields="all"):
         """The response at points ``x`` and depths ``z`` (see :func:`response`)."""
+        if not isinstance(fields, str):
+            raise TypeError(f"fields must be 'all' or 'sigma_zz' (a str); got "
+                            f"{type(fields).__name__}")
         if fields not in _FIELDS:
             raise ValueError(f"fields must be 'all' or 'sigma_zz'; got {fields!r}")
         zz_only = fields == "sigma_zz"
@@ -761,6 +909,21 @@ class ResponseSolver:
         x = real_array("x", np.atleast_1d(x_in), ndim=1)
         z = real_array("z", np.atleast_1d(z_in), ndim=1, low=0.0,
                        allowed=">= 0 (depth below the loaded surface)")
+        for name, v in (("x", x), ("z", z)):
+            if np.abs(v).max() > _X_MAX:
+                raise ValueError(
+                    f"{name} must satisfy |{name}| <= {_X_MAX:g} (beyond, no "
+                    "wavenumber grid resolves the phases q x and the "
+                    f"response's extent); got max |{name}| = "
+                    f"{np.abs(v).max():g}")
+        if z.size > _Z_BLOCK:
+            # Depths in blocks: memory grows with len(z) only through the
+            # result itself.
+            parts = [self.evaluate(x, z[s:s + _Z_BLOCK], fields=fields)
+                     for s in range(0, z.size, _Z_BLOCK)]
+            return _concat(parts, x_in, zz_only)
+        if self.graded:
+            return self._evaluate_graded(x, z, x_in, z_in, zz_only)
         xlo, xhi = float(x.min()), float(x.max())
         lo, hi = self._support(z, self.rtol)
         tol_abs = 0.3 * self.rtol * self._scale_guess(z, lo, hi)
@@ -823,12 +986,63 @@ class ResponseSolver:
             images = bad & (alias > 0.5 * target) & (alias > 4 * noise)
             k = np.where(images, k + 1, k)
             todo = np.flatnonzero((short | images) & (k <= self._kmax(qmax)))
+        return self._result(x, z, x_in, z_in, zz_only, P, err, scale, hstep,
+                            qmax)
+
+    def _evaluate_graded(self, x, z, x_in, z_in, zz_only):
+        """:meth:`evaluate` by the graded rule (near and at ``p = 1``)."""
+        def fail(i, nodes):
+            raise ValueError(
+                f"at depth z = {z[i]:g} with |x| up to {np.abs(x).max():g} the "
+                f"graded wavenumber rule would need {nodes:.3g} nodes (limit "
+                f"{_graded.MAX_NODES:.0e}); ask for x closer to the load "
+                "(|x| + 2 z <= ~1e4) or a larger rtol")
+
+        P, quad, tail, noise, scale, dq, qcut = self._rule.evaluate(
+            x, z, self.rtol, zz_only, self._probe_points, fail)
+        err = quad + tail + noise
+        return self._result(x, z, x_in, z_in, zz_only, P, err, scale, dq, qcut)
+
+    def _probe_points(self, z):
+        """x of the scale probes at each depth, (nz, 17): across the core of
+        the response (the peaks at ``c_j z`` widened by the load and the
+        depth; at ``p = 1`` about ``|x| <= z``)."""
+        c = (np.zeros(2) if self.branches is None else self.branches.c)
+        half = 3 * self.load.width + 0.5 * z + 1.0
+        lo = np.minimum(c.min() * z, 0.0) - half
+        hi = np.maximum(c.max() * z, 0.0) + half
+        t = np.linspace(0.0, 1.0, 17)
+        return lo[:, None] + (hi - lo)[:, None] * t
+
+    def _model_envelope(self, q, z):
+        """A priori envelope (nz, nq) of the stresses: ``q = 0`` moduli, the
+        load's Gaussian and ``exp(-z min(D q^2, q / 2, r))`` (only a
+        first guess of the graded rule's cut-off, checked a posteriori)."""
+        w = self.load.width
+        D = math.inf if self.branches is None else float(self.branches.D.min())
+        r = self._large_q_rate
+        A = float(self._absS0.sum(axis=1).max()) + 1e-300
+        with np.errstate(invalid="ignore"):
+            d = np.minimum(np.minimum(D * q * q, 0.5 * q), r)
+        return A * np.exp(-(q * w) ** 2 / 4 - z[:, None] * d[None])
+
+    def _result(self, x, z, x_in, z_in, zz_only, P, err, scale, hstep, qmax):
+        """The :class:`Response` (scalar ``x`` or ``z`` drop their axis)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0),
                            np.inf)
-        # Scalar x or z drop their axis.
         iz = slice(None) if np.ndim(z_in) else 0
         ix = slice(None) if np.ndim(x_in) else 0
+        if self._amp_scale != 1.0:
+            with np.errstate(over="ignore", invalid="ignore"):
+                P = P * self._amp_scale
+                sig = None if zz_only else stress(self.star, P)
+            if not (np.all(np.isfinite(P)) and (sig is None or np.all(
+                    np.isfinite([sig.sigma_zz, sig.sigma_xx, sig.sigma_xz])))):
+                raise ValueError(
+                    "the load's amplitudes are too large: the response "
+                    "overflows double precision (need max |amplitude| <~ "
+                    f"1e307); got amplitudes {dict(self.load.amplitudes)}")
         if zz_only:
             szz, sig, P = P[0], None, None
         else:
@@ -841,6 +1055,109 @@ class ResponseSolver:
             error_estimate=rel[iz], q_step=hstep[iz], q_max=qmax[iz],
             force_z=self.force_z, force_x=self.force_x,
             fixed_point=self.fixed_point, load=self.load)
+
+    def extent(self, z, fraction=1e-2):
+        """Where the response at depth ``z`` is significant (see :class:`Extent`).
+
+        ``sigma_zz`` is evaluated on 801 points across a window about the
+        peaks (``c_j z`` widened by the load and the depth), doubled until
+        the field at the window's edges is below ``fraction`` of the peak.
+
+        Parameters
+        ----------
+        z : float
+            Depth ``>= 0``.
+        fraction : float, default 1e-2
+            In ``(0, 0.5]``.
+
+        Returns
+        -------
+        Extent
+
+        Examples
+        --------
+        >>> from dfcn.response import GaussianLoad, ResponseSolver
+        >>> s = ResponseSolver("horizontal", 1.001, GaussianLoad.hhresponse())
+        >>> e = s.extent(1.0)
+        >>> print(f"[{e.lo:.1f}, {e.hi:.1f}], slow tail range {e.tail_range:.0f}")
+        [-9.2, 9.2], slow tail range 1000
+        """
+        z = real_scalar("z", z, low=0.0, allowed=">= 0")
+        fraction = real_scalar("fraction", fraction, low=0.0, low_open=True,
+                               high=0.5, allowed="in (0, 0.5]")
+        xp = self._probe_points(np.array([z]))[0]
+        lo, hi = float(xp[0]), float(xp[-1])
+        for _ in range(8):
+            x = np.linspace(lo, hi, 801)
+            r = self.evaluate(x, z, fields="sigma_zz")
+            a = np.abs(r.sigma_zz)
+            peak = float(a.max())
+            big = np.flatnonzero(a >= fraction * peak)
+            if big[0] > 0 and big[-1] < x.size - 1:
+                break
+            mid, half = 0.5 * (lo + hi), hi - lo
+            lo, hi = mid - half, mid + half
+        i0, i1 = max(big[0] - 1, 0), min(big[-1] + 1, x.size - 1)
+        lo, hi = float(x[i0]), float(x[i1])
+        # The slow tail: 24 points each side, geometric out to 3 D / c
+        # (at most 8 windows away).
+        reach = min(max(3 * self._tail_range, hi - lo), 8 * (hi - lo))
+        d = np.geomspace(1e-2 * (hi - lo), reach, 24)
+        xt = np.r_[lo - d[::-1], hi + d]
+        at = np.abs(self.evaluate(xt, z, fields="sigma_zz").sigma_zz)
+        j = int(np.argmax(at))
+        return Extent(z=z, lo=lo, hi=hi, peak=peak,
+                      x_peak=float(x[np.argmax(a)]), fraction=fraction,
+                      tail=float(at[j] / peak), tail_x=float(xt[j]),
+                      tail_reach=float(reach), tail_range=self._tail_range)
+
+    def cost(self, x, z):
+        """Estimate the cost of ``evaluate(x, z)`` without computing it.
+
+        Returns
+        -------
+        CostHint
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from dfcn.response import GaussianLoad, ResponseSolver
+        >>> s = ResponseSolver("horizontal", 1.0001, GaussianLoad.hhresponse())
+        >>> h = s.cost(np.linspace(-8, 8, 1000), 1.0)
+        >>> h.method, h.slow
+        ('graded', False)
+        """
+        x = real_array("x", np.atleast_1d(x), ndim=1)
+        z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
+        nx = x.size
+        if self.graded:
+            k = self._rule.widths(x, z)
+            qe = np.array([self._rule.a_priori_end(z[i:i + 1], int(k[i]),
+                                                   self.rtol)[0]
+                           for i in range(z.size)])
+            m0 = np.array([self._rule.first_level(int(kk)) for kk in k])
+            panels = qe * 2.0 ** k + (m0 - k) / 2 + 1
+            nodes = 21 * panels
+            work = float((nodes * (nx + 17)).sum())
+            drivers = "x far from the load (|x| + 2 z large), a narrow load"
+        else:
+            lo, hi = self._support(z, self.rtol)
+            k = self._ladder(float(x.min()), float(x.max()), lo, hi)
+            thr = 0.075 * self.rtol * self._scale_guess(z, lo, hi)
+            qc = self._a_priori_cut(z, thr)
+            nodes = qc * 2.0 ** k
+            work = float(((nodes + nx) * np.log2(nodes + nx + 2) * 10).sum())
+            drivers = ("a wide x range or a deep z (a fine step), a narrow "
+                       "load (a long q range)")
+        n = int(np.max(nodes))
+        slow = work > _SLOW_WORK or n > 0.5 * (_graded.MAX_NODES if self.graded
+                                               else _MAX_NODES)
+        reason = ""
+        if slow:
+            reason = (f"about {n:.3g} wavenumber nodes at the costliest depth "
+                      f"and {z.size} depth(s) x {nx} point(s): {drivers}")
+        return CostHint(method="graded" if self.graded else "trapezoid",
+                        nodes=n, work=work, slow=slow, reason=reason)
 
     def _kmax(self, qmax):
         """Largest ladder index allowed by the node budget."""
@@ -966,151 +1283,6 @@ def _tails(E, q):
     return T
 
 
-def _is_uniform(x):
-    """Whether ``x_j = x_0 + j dx`` to rounding (then chirp-z sums apply)."""
-    if x.size < 16:
-        return False
-    dx = (x[-1] - x[0]) / (x.size - 1)
-    grid = x[0] + np.arange(x.size) * dx
-    return bool(dx > 0 and np.all(np.abs(x - grid)
-                                  <= 4 * _EPS * np.abs(x).max()))
-
-
-# 2 pi = _C1 + _C2 + _C3 (Cody-Waite): _C1 has 20 fractional bits (23 in
-# all), so n * _C1 is exact for |n| < 2^30 (phases up to 6e9 rad); _C2 is
-# the exact rest of fl(2 pi) and _C3 = 2 pi - fl(2 pi).
-_C1 = math.ldexp(math.floor(math.ldexp(2 * math.pi, 20)), -20)
-_C2 = 2 * math.pi - _C1
-_C3 = 2.4492935982947064e-16
-
-
-def _chirp(t, k):
-    """``exp(i t k^2)`` for integers ``k``, accurate to rounding for any size
-    of the phase: ``t k^2`` is formed exactly as a double-double (Dekker) and
-    reduced modulo ``2 pi`` before the exponential."""
-    K = k.astype(float)
-    K *= K                                           # exact below 2^53
-    if K.size and K.max() < 2.0 ** 22 and abs(t) < 1e300:
-        # t = t_hi + t_lo with t_hi on 31 bits: t_hi K is exact and the
-        # rounding of t_lo K is 2^-31 of the phase times eps.
-        e = math.frexp(t)[1]
-        t_hi = math.ldexp(round(math.ldexp(t, 31 - e)), e - 31)
-        p = t_hi * K
-        err = (t - t_hi) * K
-    else:
-        p, err = _two_product(t, K)
-    nq = np.rint(p * (1 / (2 * math.pi)))
-    r = ((p - nq * _C1) - nq * _C2) - nq * _C3 + err
-    out = np.empty(r.shape, complex)
-    np.cos(r, out=out.real)
-    np.sin(r, out=out.imag)
-    return out
-
-
-def _czt_plan(theta, offset, n, m):
-    """Chirps and kernel transform of :func:`_czt_real`; small plans are
-    cached (the app evaluates many depths on the same ``x`` and steps)."""
-    length = sp_fft.next_fast_len(m + 2 * n - 2, real=False)
-    ncap = (length - m + 2) // 2        # every n up to ncap shares the plan
-    if length <= 1 << 16:
-        return _czt_plan_cached(theta, offset, ncap, m, length)
-    return _czt_plan_build(theta, offset, ncap, m, length)
-
-
-def _czt_plan_build(theta, offset, ncap, m, length):
-    chirp = _chirp(theta / 2, np.arange(m + ncap - 1))
-    # e^{i j offset}: the phase j * offset is the q x of the sum, formed
-    # directly, so it carries only the rounding of x itself.
-    e = np.exp(1j * offset * np.arange(ncap))
-    # Halved for j != 0 (the two halves of Re F, see _czt_real).
-    pre = chirp[:ncap] * e
-    pre[1:] *= 0.5
-    pre_neg = np.conj(e)
-    pre_neg *= chirp[:ncap]
-    pre_neg *= 0.5
-    v = np.conj(chirp)
-    kernel = np.zeros(length, complex)
-    kernel[:m + ncap - 1] = v                        # lags 0 .. m + ncap - 2
-    kernel[length - ncap + 1:] = v[ncap - 1:0:-1]    # lags -(ncap - 1) .. -1
-    kernel = sp_fft.fft(kernel, overwrite_x=True)
-    post = chirp[:m].copy()
-    for arr in (pre, pre_neg, kernel, post):
-        arr.flags.writeable = False
-    return length, ncap, pre, pre_neg, kernel, post
-
-
-_czt_plan_cached = lru_cache(maxsize=64)(_czt_plan_build)
-
-
-def _czt_real(a, theta, offset, m):
-    """``Re sum_j a_j exp(i j (offset + k theta))`` for ``k < m`` (last axis).
-
-    Two real results per complex transform: ``Re F_a = sum_{|j| < n}
-    at_j e^{i j t}`` with ``at_j = a_j / 2``, ``at_{-j} = conj(a_j) / 2``
-    (``at_0 = Re a_0``) is real, so rows ``a, b`` are summed together as
-    ``at + i bt`` and read off as the real and imaginary parts.  Bluestein:
-    ``j k = (j^2 + k^2 - (k - j)^2) / 2`` turns the sum into a convolution,
-    done by FFT; the chirps come from :func:`_chirp`, so the result is
-    accurate to ``~ eps log(n + m) sum |a|`` however large the grid
-    (``scipy.signal.czt`` loses ``~ eps theta (n + m)^2`` instead).
-    """
-    shape, n = a.shape[:-1], a.shape[-1]
-    a = a.reshape(-1, n)
-    r = a.shape[0]
-    length, ncap, pre, pre_neg, kernel, post = _czt_plan(float(theta),
-                                                         float(offset), n, m)
-    if r % 2:
-        a = np.concatenate([a, np.zeros((1, n), complex)])
-    A, Bb = a[0::2], a[1::2]
-    o = ncap - 1                                     # index of j = 0
-    U = np.zeros((A.shape[0], length), complex)
-    U[:, o] = (A[:, 0].real + 1j * Bb[:, 0].real) * pre[0]
-    U[:, o + 1:o + n] = (A[:, 1:] + 1j * Bb[:, 1:]) * pre[1:n]
-    U[:, o - n + 1:o] = ((np.conj(A[:, 1:]) + 1j * np.conj(Bb[:, 1:]))
-                         * pre_neg[1:n])[:, ::-1]
-    F = sp_fft.fft(U, axis=-1, overwrite_x=True)
-    F *= kernel
-    G = sp_fft.ifft(F, axis=-1, overwrite_x=True)[:, o:o + m] * post
-    out = np.empty((2 * G.shape[0], m))
-    out[0::2], out[1::2] = G.real, G.imag
-    return out[:r].reshape(shape + (m,))
-
-
-def _period_sum(a, N):
-    """``Re sum_j a_j exp(2 pi i j k / N)`` for ``k < N`` (one period of the
-    trapezoid sum, ``x_k = k L / N``): the nodes folded modulo ``N``, one
-    inverse FFT."""
-    n = a.shape[-1]
-    if n > N:
-        pad = -n % N
-        a = np.concatenate([a, np.zeros(a.shape[:-1] + (pad,), complex)], axis=-1)
-        a = a.reshape(a.shape[:-1] + (-1, N)).sum(axis=-2)
-    return sp_fft.ifft(a, n=N, axis=-1).real * N
-
-
-def _sum(a, h, x, uniform):
-    """Re sum_j a_j exp(i j h x) along the last axis, evaluated at x.
-
-    ``a`` has shape (..., n); returns (..., len(x)).  Uniform ``x``: one
-    accurate packed chirp-z transform (:func:`_czt_real`); otherwise (and
-    for the rare grids whose chirp phases exceed the exact reduction of
-    :func:`_chirp`) a direct sum, in blocks of ``x``.
-    """
-    n = a.shape[-1]
-    if uniform:
-        dx = (x[-1] - x[0]) / (x.size - 1)
-        # The chirp reduction is exact while t k^2 / 2 pi < 2^30 (_chirp).
-        if h * dx / 2 * (2 * n + x.size) ** 2 < 2 * math.pi * 2.0 ** 29:
-            return _czt_real(a, h * dx, h * x[0], x.size)
-    out = np.empty(a.shape[:-1] + (x.size,))
-    mb = max(1, 2_000_000 // max(n, 1))
-    qn = h * np.arange(n)
-    for j in range(0, x.size, mb):
-        E = np.exp(1j * np.outer(qn, x[j:j + mb]))
-        out[..., j:j + mb] = (a @ E).real
-    return out
-
-
 # ---------------------------------------------------------------------------
 # Public functions
 # ---------------------------------------------------------------------------
@@ -1123,7 +1295,7 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None,
     ----------
     star : Star or str or float
     p : float or None
-        ``P1 > 1`` of the unsheared fixed line (``None`` with
+        ``P1 >= 1`` of the unsheared fixed line (``None`` with
         ``anisotropy``).
     load : GaussianLoad
     x : float or array_like
@@ -1152,6 +1324,18 @@ def response(star, p, load, x, z, rtol=1e-6, *, anisotropy=None, tilt=None,
     A thin wrapper over :class:`ResponseSolver` (build one to evaluate many
     depths without repeating eigen-solves).  See the module docstring for
     the method (Eq. linearh, Eq. responseform).
+    
+    Examples
+    --------
+    The isotropic point, horizontal star, Fig. hhresponse load, ``z = 10``:
+
+    >>> from dfcn.response import GaussianLoad, response
+    >>> r = response("horizontal", 1.0, GaussianLoad.hhresponse(), 0.0, 10.0,
+    ...              rtol=1e-8)
+    >>> print(f"{float(r.sigma_zz):.7f}")
+    0.0036870
+    >>> bool(r.error_estimate <= 1e-8), abs(r.force_z) < 1e-14
+    (True, True)
     """
     return ResponseSolver(star, p, load, rtol, anisotropy=anisotropy,
                           tilt=tilt).evaluate(x, z, fields=fields)

@@ -251,8 +251,7 @@ def test_uniform_and_scattered_x_agree(hh):
 def test_chirp_z_sum_accurate_on_large_grids():
     """The Bluestein sum with exactly reduced chirps matches the direct sum
     to rounding on a 20000-node grid (scipy.signal.czt loses ~1e-11 here)."""
-    import sys
-    mod = sys.modules["dfcn.response"]
+    from dfcn import _czt as mod
     rng = np.random.default_rng(3)
     a = rng.normal(size=(2, 20000)) + 1j * rng.normal(size=(2, 20000))
     x = np.linspace(-37.0, 41.0, 500)
@@ -580,7 +579,6 @@ def test_gaussian_load_presets():
     (dict(rtol=1e-13), "rtol"),
     (dict(rtol=0.5), "rtol"),
     (dict(rtol=np.nan), "rtol"),
-    (dict(p=1.0), "p"),
     (dict(p=0.5), "p"),
     (dict(p=0.0), "p"),
     (dict(p=np.inf), "p"),
@@ -591,7 +589,6 @@ def test_gaussian_load_presets():
     (dict(p=None), "p"),
     (dict(p=None, tilt=0.1), "tilt"),
     (dict(anisotropy=1.0), "either p or anisotropy"),
-    (dict(p=None, anisotropy=0.0), "anisotropy"),
 ])
 def test_response_value_errors(kwargs, match):
     args = dict(star="horizontal", p=3.0, load=HH, x=[0.0, 1.0], z=1.0, rtol=1e-6)
@@ -706,10 +703,15 @@ def _module():
     return sys.modules["dfcn.response"]
 
 
+def _czt():
+    from dfcn import _czt
+    return _czt
+
+
 @pytest.mark.parametrize("rows,n,m", [(1, 7, 40), (3, 200, 333), (9, 79, 1000)])
 def test_packed_chirp_z_sum_matches_direct(rows, n, m):
     """Two real sums per complex transform (odd row counts, complex a_0)."""
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(rows + n)
     a = rng.normal(size=(rows, n)) + 1j * rng.normal(size=(rows, n))
     x = np.linspace(-13.0, 29.0, m)
@@ -723,7 +725,7 @@ def test_packed_chirp_z_sum_matches_direct(rows, n, m):
 def test_step_2h_field_is_the_half_period_shift():
     """p_h - p_2h = -Re sum (-1)^j a_j e^{i j h x} (what the alias estimate
     evaluates): the step-2h trapezoid sum is p_h(x) + p_h(x + pi / h)."""
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(7)
     n, h = 64, 0.125
     a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
@@ -739,7 +741,7 @@ def test_step_2h_field_is_the_half_period_shift():
 
 @pytest.mark.parametrize("n,N", [(50, 64), (300, 64)])
 def test_period_sum_matches_direct(n, N):
-    mod = _module()
+    mod = _czt()
     rng = np.random.default_rng(n)
     a = rng.normal(size=(2, n)) + 1j * rng.normal(size=(2, n))
     k = np.arange(N)
@@ -837,7 +839,7 @@ def test_scale_probes_cover_a_support_off_the_x_range():
 def test_chirp_phases_exact_against_mpmath(t, kmax):
     """exp(i t k^2) to rounding for phases up to 5e4 rad, on both the split
     (k^2 < 2^22) and the double-double (larger k) paths."""
-    mod = _module()
+    mod = _czt()
     k = np.arange(kmax)
     got = mod._chirp(t, k)
     sample = np.unique(np.r_[0, 1, 7, np.linspace(0, kmax - 1, 40).astype(int)])
@@ -847,12 +849,13 @@ def test_chirp_phases_exact_against_mpmath(t, kmax):
     assert np.abs(got[sample] - ref).max() < 1e-15     # plain t k^2: ~5e-12
 
 
-def test_near_isotropic_budget_message_names_rtol():
-    """Within the response's own extent the grid is set by its slow tail
-    (range D/c ~ 1e6 at p = 1 + 1e-6), not by x: the error says so."""
-    with pytest.raises(ValueError, match="use a larger rtol"):
-        response("horizontal", 1.000001, GaussianLoad.hhresponse(),
+def test_budget_message_names_the_x_range():
+    """A trapezoid grid over a huge x range is refused with the range the
+    response occupies (near p = 1 the graded rule has no such grid: its
+    slow tail of range D/c ~ 1e6 at p = 1 + 1e-6 costs nothing extra)."""
+    r = response("horizontal", 1.000001, GaussianLoad.hhresponse(),
                  np.linspace(-5.0, 5.0, 11), 1.0, rtol=1e-6)
+    assert r.error_estimate <= 1e-6
     with pytest.raises(ValueError, match="narrower x range"):
         response("horizontal", 3.0, GaussianLoad.hhresponse(),
                  np.linspace(-1e9, 1e9, 11), 1.0)
