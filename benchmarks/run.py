@@ -64,7 +64,7 @@ OUT = HERE / "out"
 #: Benchmarks kept in modules of their own, ``benchmarks/bench_<name>.py``,
 #: each with ``run(quick) -> dict`` and ``report(res) -> str`` (a markdown
 #: section); run after the solver benchmarks above, in this order.
-SECTIONS = ("icosa_response",)
+SECTIONS = ("isotropic", "icosa_response")
 APP_JSON = OUT / "app_latency.json"
 APP_SCRIPT = HERE / "app_latency.py"
 

@@ -40,9 +40,9 @@ from .icosa import (IcosaFixedPoint, IcosaLowQ, IcosaSpectrum, IcosaStar,
                     icosa_boltzmann, icosa_boltzmann_jacobian,
                     icosa_fixed_point, icosa_low_q, icosa_poisson_ratios,
                     icosa_spectrum, icosa_star, icosa_stress)
-from .response import (AsymptoticResponse, GaussianLoad, Response,
-                       ResponseSolver, SlowBranches, asymptotic_response,
-                       flamant, response, slow_branches)
+from .response import (AsymptoticResponse, CostHint, Extent, GaussianLoad,
+                       Response, ResponseSolver, SlowBranches,
+                       asymptotic_response, flamant, response, slow_branches)
 from .icosa_response import (GaussianLoad3D, IcosaLargeDepth, IcosaResponse,
                              IcosaResponseSolver, icosa_large_depth,
                              icosa_response)
@@ -74,7 +74,8 @@ __all__ = [
     "GaussianLoad3D", "IcosaLargeDepth", "IcosaResponse", "IcosaResponseSolver",
     "icosa_large_depth", "icosa_response",
     # response
-    "AsymptoticResponse", "GaussianLoad", "Response", "ResponseSolver",
+    "AsymptoticResponse", "CostHint", "Extent", "GaussianLoad", "Response",
+    "ResponseSolver",
     "SlowBranches", "asymptotic_response", "flamant", "response",
     "slow_branches",
     # slab

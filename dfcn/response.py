@@ -71,9 +71,10 @@ from ._checks import real_array, real_scalar
 # (_czt_plan_cached is imported so that clearing this module's caches, as
 # the benchmarks do for cold timings, clears the chirp-z plans too)
 from ._czt import _czt_plan_cached, _is_uniform, _period_sum, _sum  # noqa: F401
-from .fixed import FixedPoint, fixed_point
+from ._resolve import check_conditioning, resolve_fixed_point
+from .fixed import FixedPoint
 from .linear import fourier_operator
-from .spectrum import _low_q, check_conditioning, decaying_modes
+from .spectrum import _low_q, decaying_modes
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
@@ -281,27 +282,19 @@ def slow_branches(star, p=None, *, anisotropy=None, tilt=None):
 
 
 def _fixed(star, p, anisotropy, tilt, *, check=True):
-    star = as_star(star)
-    if anisotropy is None:
-        if tilt is not None:
-            raise ValueError("tilt needs anisotropy (give anisotropy= and "
-                             "tilt= instead of p)")
-        if p is None:
-            raise ValueError("give p (> 1, P1 at the fixed point) or "
-                             "anisotropy (> 0)")
+    """The fixed point of a response: :func:`resolve_fixed_point` plus the
+    response's own rule that the upward chains must not dominate (p >= 1)."""
+    if check and anisotropy is None and p is not None:
         p = real_scalar("p", p, low=0.0, low_open=True,
                         allowed=">= 1 (P1 at the fixed point)")
-        if check and p < 1.0:
+        if p < 1.0:
             raise ValueError(
                 f"p must be >= 1; got p = {p!r}: for p < 1 the upward chains "
                 "dominate and the slow branches grow with depth, so no "
                 "decaying response exists")
-        fp = fixed_point(star, p)
-        return _near_isotropic_check(check_conditioning(fp)) if check else fp
-    if p is not None:
-        raise ValueError("give either p or anisotropy (and tilt), not both")
-    fp = fixed_point(star, anisotropy=anisotropy, tilt=tilt)
-    return _near_isotropic_check(check_conditioning(fp)) if check else fp
+    fp = resolve_fixed_point(star, p, anisotropy=anisotropy, tilt=tilt,
+                             linear=check)
+    return _near_isotropic_check(fp) if check else fp
 
 
 def _near_isotropic_check(fp):

@@ -588,7 +588,7 @@ def test_gaussian_load_presets():
     (dict(load=GaussianLoad({3: 1.0}, 1.0)), "direction 3"),
     (dict(p=None), "p"),
     (dict(p=None, tilt=0.1), "tilt"),
-    (dict(anisotropy=1.0), "either p or anisotropy"),
+    (dict(anisotropy=1.0), r"either p \(> 0: P1 on the unsheared fixed line\) or anisotropy .*not both"),
 ])
 def test_response_value_errors(kwargs, match):
     args = dict(star="horizontal", p=3.0, load=HH, x=[0.0, 1.0], z=1.0, rtol=1e-6)
