@@ -271,3 +271,75 @@ def test_page_loads_nothing_from_outside(served):
         finally:
             browser.close()
     _traceback_free(proc)
+
+
+# -- Container entry point, run directly with a stub python ---------------------
+
+ENTRYPOINT = ROOT / "docker" / "entrypoint.sh"
+
+
+def _entrypoint(tmp_path, **environ):
+    """(exit status, argv given to python one per line, stderr) of docker/entrypoint.sh
+    with ``environ``, a stub ``python`` on PATH recording its arguments."""
+    stub = tmp_path / "bin"
+    stub.mkdir(exist_ok=True)
+    (stub / "python").write_text('#!/bin/sh\nfor a in "$@"; do printf "%s\\n" "$a"; done\n'
+                                 'printf "DFCN_ALLOW_HOST=%s\\n" "${DFCN_ALLOW_HOST-unset}"\n'
+                                 'printf "DFCN_MAX_SESSIONS=%s\\n" "${DFCN_MAX_SESSIONS-unset}"\n')
+    (stub / "python").chmod(0o755)
+    env = {"PATH": f"{stub}:/usr/bin:/bin", **environ}
+    result = subprocess.run(["sh", str(ENTRYPOINT)], env=env, capture_output=True,
+                            text=True, timeout=30)
+    return result.returncode, result.stdout.splitlines(), result.stderr
+
+
+def _option(argv, name):
+    return [argv[i + 1] for i, a in enumerate(argv) if a == name]
+
+
+def test_entrypoint_defaults(tmp_path):
+    code, argv, err = _entrypoint(tmp_path)
+    assert code == 0, err
+    assert argv[:4] == ["-m", "panel", "serve", "app"]
+    assert _option(argv, "--port") == ["5006"] and _option(argv, "--num-procs") == ["1"]
+    assert _option(argv, "--allow-websocket-origin") == ["localhost:5006", "127.0.0.1:5006"]
+    assert "DFCN_ALLOW_HOST=unset" in argv and "DFCN_MAX_SESSIONS=unset" in argv
+
+
+def test_entrypoint_normalises(tmp_path):
+    code, argv, err = _entrypoint(
+        tmp_path, DFCN_PORT=" 00080 ", DFCN_NUM_PROCS="002", DFCN_MAX_SESSIONS="010",
+        DFCN_ALLOW_WEBSOCKET_ORIGIN=" a.example , b.example:0443,*.lab.example:*,",
+        DFCN_ALLOW_HOST="a.example:080 ,b.example")
+    assert code == 0, err
+    assert _option(argv, "--port") == ["80"] and _option(argv, "--num-procs") == ["2"]
+    assert _option(argv, "--allow-websocket-origin") == ["a.example", "b.example:443",
+                                                         "*.lab.example:*"]
+    assert "DFCN_ALLOW_HOST=a.example:80,b.example" in argv
+    assert "DFCN_MAX_SESSIONS=10" in argv
+    code, argv, err = _entrypoint(tmp_path, DFCN_PORT="00080")
+    assert _option(argv, "--allow-websocket-origin") == ["localhost:80", "127.0.0.1:80"]
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("DFCN_PORT=http", "DFCN_PORT must be an integer in [1, 65535]"),
+    ("DFCN_PORT=70000", "DFCN_PORT must be an integer in [1, 65535]"),
+    ("DFCN_PORT=0", "DFCN_PORT must be an integer in [1, 65535]"),
+    ("DFCN_PORT=99999999999999999999", "DFCN_PORT must be an integer in [1, 65535]"),
+    ("DFCN_NUM_PROCS=-1", "DFCN_NUM_PROCS must be an integer >= 0"),
+    ("DFCN_NUM_PROCS=100000", "DFCN_NUM_PROCS must be an integer >= 0"),
+    ("DFCN_NUM_PROCS=1.5", "DFCN_NUM_PROCS must be an integer >= 0"),
+    ("DFCN_MAX_SESSIONS=-3", "DFCN_MAX_SESSIONS must be an integer in [0, 100000]"),
+    ("DFCN_ALLOW_WEBSOCKET_ORIGIN=a b,c", "without scheme, path or spaces, got 'a b'"),
+    ("DFCN_ALLOW_WEBSOCKET_ORIGIN=https://dfcn.example.org", "without scheme"),
+    ("DFCN_ALLOW_WEBSOCKET_ORIGIN= , ", "must list at least one host[:port]"),
+    ("DFCN_ALLOW_WEBSOCKET_ORIGIN=a.example:99999", "port outside [1, 65535]"),
+    ("DFCN_ALLOW_WEBSOCKET_ORIGIN=:80", "has no host"),
+    ("DFCN_ALLOW_HOST=a b", "DFCN_ALLOW_HOST entries are host[:port]"),
+    ("DFCN_ALLOW_HOST=,", "DFCN_ALLOW_HOST must list at least one host[:port]"),
+])
+def test_entrypoint_refuses_with_a_message(tmp_path, setting, message):
+    name, value = setting.split("=", 1)
+    code, argv, err = _entrypoint(tmp_path, **{name: value})
+    assert code == 64 and not argv, (code, argv, err)
+    assert err.startswith("dfcn-serve: ") and name in err and message in err, err
