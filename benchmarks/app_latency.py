@@ -16,17 +16,25 @@ Reported, each as median and 95th percentile:
 * the same with 20 concurrent sessions (20 pages changing at once);
 * server memory (RSS) after 10 and after 2000 depth updates of one session.
 
+``--soak N`` instead opens N pages at once (each in its own browser context,
+as N students would), and reports the time to the first complete page
+(median, p95, max), requests that left the server and console errors, one
+round of depth changes on every page, then closes them all and reports the
+server's memory and CPU once their sessions are gone (idle CPU over 10 s).
+The server runs without a session limit here (``DFCN_MAX_SESSIONS=0``).
+
 Writes a Markdown table to stdout and ``benchmarks/out/app_latency.md`` and
 the numbers to ``benchmarks/out/app_latency.json``.
 
 Usage: ``python benchmarks/app_latency.py [--repeats N] [--updates N]
-[--sessions N]``.
+[--sessions N]`` or ``python benchmarks/app_latency.py --soak N``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import platform
 import sys
@@ -37,7 +45,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app._driver import launch, open_app, rss_kib, serve  # noqa: E402
+from app._driver import HELPERS_JS as HELPERS, launch, open_app, rss_kib, serve  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "out"
 
@@ -147,6 +155,78 @@ def measure_memory(page, proc, updates):
     return rss10, rss_kib(proc.pid)
 
 
+def _cpu_s(pid):
+    """User + system CPU seconds of a process, from /proc."""
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def soak(browser, n, *, settle_s=40.0, idle_s=10.0):
+    """N pages opened at once, one round of changes, all closed: load times,
+    outside requests, console errors, memory and idle CPU afterwards."""
+    with serve("app") as (url, proc):
+        origin = url.rsplit("/", 1)[0]
+        rss_before = rss_kib(proc.pid)
+        contexts, pages, outside, errors, t_open = [], [], [], [], {}
+        t0 = time.monotonic()
+        for i in range(n):
+            ctx = browser.new_context(viewport={"width": 1280, "height": 720})
+            ctx.on("request", lambda r: None if r.url.startswith((origin + "/", "data:", "blob:" + origin + "/"))
+                   else outside.append(r.url))
+            pg = ctx.new_page()
+            pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            pg.goto(url + "?view=response", wait_until="commit", timeout=600_000)
+            t_open[i] = time.monotonic()
+            contexts.append(ctx)
+            pages.append(pg)
+        loads = []
+        for i, pg in enumerate(pages):
+            pg.wait_for_function(
+                "() => window.Bokeh && Bokeh.documents.length > 0 && "
+                "Bokeh.documents[0].get_model_by_name('response') != null",
+                timeout=600_000)
+            loads.append(1000 * (time.monotonic() - t_open[i]))
+        all_up_s = time.monotonic() - t0
+        for pg in pages:
+            pg.evaluate(HELPERS)
+        rss_open = rss_kib(proc.pid)
+        view, js, attr, kind, source = SCENARIOS["z (response view)"]
+        changes = measure_concurrent(pages, js, attr, kind, source, 1)
+        for ctx in contexts:
+            ctx.close()
+        # Bokeh drops a closed page's session after its unused lifetime (15 s,
+        # checked every 17 s).
+        time.sleep(settle_s)
+        cpu0 = _cpu_s(proc.pid)
+        time.sleep(idle_s)
+        idle = (_cpu_s(proc.pid) - cpu0) / idle_s
+        return {"pages": n, "first_load": _stats(loads), "all_up_s": all_up_s,
+                "z_change_all_pages": _stats(changes),
+                "outside_requests": len(outside), "outside_examples": sorted(set(outside))[:5],
+                "console_errors": len(errors), "console_examples": errors[:5],
+                "rss_before_mib": rss_before / 1024, "rss_open_mib": rss_open / 1024,
+                "rss_after_close_mib": rss_kib(proc.pid) / 1024,
+                "idle_cpu_after_close": idle}
+
+
+def render_soak(r):
+    f, z = r["first_load"], r["z_change_all_pages"]
+    return "\n".join([
+        f"# Soak: {r['pages']} pages at once", "",
+        "| measure | value |", "|---|---:|",
+        f"| first complete page, median / p95 / max (s) | {f['median_ms'] / 1e3:.1f} / "
+        f"{f['p95_ms'] / 1e3:.1f} / {f['max_ms'] / 1e3:.1f} |",
+        f"| all pages up (s) | {r['all_up_s']:.1f} |",
+        f"| depth change on every page at once, median / p95 (ms) | {z['median_ms']:.0f} / "
+        f"{z['p95_ms']:.0f} |",
+        f"| requests that left the server | {r['outside_requests']} |",
+        f"| console errors | {r['console_errors']} |",
+        f"| server RSS before / with the pages / after closing (MiB) | "
+        f"{r['rss_before_mib']:.0f} / {r['rss_open_mib']:.0f} / "
+        f"{r['rss_after_close_mib']:.0f} |",
+        f"| server CPU after closing (cores, 10 s) | {r['idle_cpu_after_close']:.3f} |", ""])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=40,
@@ -156,9 +236,25 @@ def main(argv=None):
                     help="simultaneous changes per concurrent scenario")
     ap.add_argument("--updates", type=int, default=2000,
                     help="depth updates for the memory measurement")
+    ap.add_argument("--soak", type=int, default=0, metavar="N",
+                    help="only the soak: N pages at once, then all closed")
     args = ap.parse_args(argv)
+    # Many pages on one server: no session limit in the benchmark.
+    os.environ["DFCN_MAX_SESSIONS"] = "0"
 
     from playwright.sync_api import sync_playwright
+
+    if args.soak:
+        with sync_playwright() as pw:
+            browser = launch(pw)
+            res = soak(browser, args.soak)
+            browser.close()
+        md = render_soak(res)
+        print(md)
+        OUT.mkdir(parents=True, exist_ok=True)
+        (OUT / f"app_soak_{args.soak}.md").write_text(md)
+        (OUT / f"app_soak_{args.soak}.json").write_text(json.dumps(res, indent=2))
+        return 0
 
     results = {"single": {}, "concurrent": {}, "memory": {},
                "sessions": args.sessions,

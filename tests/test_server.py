@@ -264,8 +264,8 @@ def test_page_loads_nothing_from_outside(served):
                     "() => window.Bokeh && Bokeh.documents.length > 0 && "
                     "Bokeh.documents[0].get_model_by_name('sync') != null", timeout=90_000)
                 page.wait_for_load_state("networkidle")
-            outside = [u for u in requests if not (u.startswith(origin + "/")
-                                                   or u.startswith("data:"))]
+            outside = [u for u in requests
+                       if not u.startswith((origin + "/", "data:", f"blob:{origin}/"))]
             assert requests and not outside, outside
             assert not errors, errors
         finally:
