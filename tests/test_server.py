@@ -343,3 +343,45 @@ def test_entrypoint_refuses_with_a_message(tmp_path, setting, message):
     code, argv, err = _entrypoint(tmp_path, **{name: value})
     assert code == 64 and not argv, (code, argv, err)
     assert err.startswith("dfcn-serve: ") and name in err and message in err, err
+
+
+def test_sigterm_to_the_parent_stops_every_worker():
+    """``--num-procs 2``: SIGTERM to the parent stops the forked workers too."""
+    port = _driver.free_port()
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "panel", "serve", "app", "--port", str(port),
+                             "--num-procs", "2", "--liveness"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        children = []
+        while len(children) < 2:
+            assert time.monotonic() < deadline and proc.poll() is None, "workers did not start"
+            children = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+                        .read_text().split()]
+            time.sleep(0.5)
+        while True:  # both workers serve
+            try:
+                if _request(port, "/liveness", {"Host": f"localhost:{port}"}, timeout=5)[0] == 200:
+                    break
+            except OSError:
+                pass
+            assert time.monotonic() < deadline, "no /liveness"
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+        deadline = time.monotonic() + 5
+        while any(Path(f"/proc/{c}").exists() for c in children):
+            alive = [c for c in children if Path(f"/proc/{c}").exists()
+                     and Path(f"/proc/{c}/stat").read_text().split()[2] != "Z"]
+            if not alive:
+                break
+            assert time.monotonic() < deadline, f"workers {alive} survived their parent"
+            time.sleep(0.1)
+    finally:
+        for pid in [proc.pid] + children:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        proc.wait(10)
