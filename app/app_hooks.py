@@ -29,3 +29,7 @@ _PARENT_PID = os.getpid()
 
 def on_server_loaded(server_context):
     server.on_server_loaded(server_context, parent_pid=_PARENT_PID)
+
+
+def on_session_created(session_context):
+    server.on_session_created(session_context)

@@ -17,7 +17,15 @@ Settings (environment variables, read when the server starts)
 ``DFCN_MAX_SESSIONS``
     most sessions (open pages) one process serves; a new page beyond it gets
     a short HTML page with status 503 and ``Retry-After`` instead of a hang.
-    ``0`` = no limit.  Default 8 (see the README's capacity section).
+    ``0`` = no limit.  Default 10 (see the README's capacity section).
+
+Resources come from the server itself: Panel points a document's stylesheets
+at its CDN unless the page rendering has set the document's ``dist_url``; a
+document Bokeh creates for a websocket whose page session was already
+discarded (under load) never gets it, so :func:`on_session_created` sets it
+first.  An unused session also lives :data:`UNUSED_SESSION_S` (Bokeh: 15 s,
+unless ``--unused-session-lifetime`` is given): under load a page's websocket
+can arrive later than that, and a discarded session costs a second document.
 
 The websocket ``Origin`` is checked here too, on every upgrade, against the
 same list Bokeh uses: Tornado 6.6 accepts same-origin-looking requests
@@ -46,7 +54,10 @@ from tornado.web import RequestHandler
 log = logging.getLogger("dfcn.server")
 
 #: Sessions per process unless ``DFCN_MAX_SESSIONS`` says otherwise.
-DEFAULT_MAX_SESSIONS = 8
+DEFAULT_MAX_SESSIONS = 10
+#: Seconds an unused session (page served, websocket not open yet, or tab
+#: closed) is kept, where Bokeh's default is not overridden.
+UNUSED_SESSION_S = 60
 #: Seconds between SIGTERM and a forced exit if threads still hold the process.
 EXIT_GRACE_S = 2.0
 #: Seconds a refused page asks the browser to wait before retrying.
@@ -260,11 +271,28 @@ def _die_with_parent():
         log.warning("could not tie this worker to its parent process")
 
 
+def on_session_created(session_context):
+    """Point the new document's Panel resources at this server, before the
+    app builds anything in it (Panel falls back to its CDN otherwise)."""
+    from panel.io.resources import LOCAL_DIST
+    doc = getattr(session_context, "_document", None)
+    if doc is not None:
+        doc._template_variables.setdefault("dist_url", LOCAL_DIST)
+
+
+def _keep_unused_sessions(tornado_app):
+    from bokeh.server.tornado import DEFAULT_UNUSED_LIFETIME_MS
+    attr = "_unused_session_lifetime_milliseconds"
+    if getattr(tornado_app, attr, None) == DEFAULT_UNUSED_LIFETIME_MS:
+        setattr(tornado_app, attr, 1000 * UNUSED_SESSION_S)
+
+
 def on_server_loaded(server_context, *, parent_pid=None):
     """Install the guard and the SIGTERM handler in this server process."""
     settings = Settings.from_environ()
     tornado_app = find_tornado_app(server_context.application_context)
     guard = install_guard(tornado_app, settings)
+    _keep_unused_sessions(tornado_app)
     loop = asyncio.get_event_loop()
     # Replaces Bokeh's handler (which only stops the loop; the interpreter then
     # waits for every worker thread).

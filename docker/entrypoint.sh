@@ -10,7 +10,7 @@
 #                                (default: the websocket origins; blocks DNS rebinding)
 #   DFCN_NUM_PROCS               number of server processes, 0 = one per CPU, at most 4 per CPU
 #                                (default 1)
-#   DFCN_MAX_SESSIONS            open pages per process, 0 = no limit (default 8; read by
+#   DFCN_MAX_SESSIONS            open pages per process, 0 = no limit (default 10; read by
 #                                app/server.py, checked here too)
 #
 # Entries are trimmed; an entry with a space inside, a scheme or a path is refused. Every

@@ -243,6 +243,23 @@ def test_session_limit_answers_a_clear_page(monkeypatch):
 
 # -- Nothing from outside -----------------------------------------------------
 
+def test_a_session_opened_by_websocket_alone_uses_local_resources(served):
+    """The document Bokeh makes when a page's websocket arrives after its session
+    was discarded (under load) never goes through the page rendering: its
+    stylesheets must still point at this server, not at Panel's CDN."""
+    import panel.models  # noqa: F401  (the document's Panel models, client side)
+    from bokeh.client import pull_session
+    from bokeh.models import ImportedStyleSheet
+
+    url, proc = served
+    with pull_session(url=url) as session:
+        sheets = [m.url for m in session.document.models if isinstance(m, ImportedStyleSheet)]
+    assert sheets, "no stylesheet in the document"
+    outside = [u for u in sheets if "://" in u or u.startswith("//")]
+    assert not outside, outside[:5]
+    _traceback_free(proc)
+
+
 @pytest.mark.browser
 def test_page_loads_nothing_from_outside(served):
     playwright = pytest.importorskip("playwright.sync_api")
