@@ -15,9 +15,11 @@ Settings (environment variables, read when the server starts)
     ``localhost`` entry and vice versa.  Blocks DNS rebinding: a hostile page
     whose name resolves to this server sends its own name as ``Host``.
 ``DFCN_MAX_SESSIONS``
-    most sessions (open pages) one process serves; a new page beyond it gets
-    a short HTML page with status 503 and ``Retry-After`` instead of a hang.
-    ``0`` = no limit.  Default 10 (see the README's capacity section).
+    most open pages one process serves; a new page beyond it gets a short
+    HTML page with status 503 and ``Retry-After`` instead of a hang.  A page
+    counts while its websocket is open, or until it opens (at most
+    :data:`UNUSED_SESSION_S`); a closed or reloaded tab stops counting at
+    once.  ``0`` = no limit.  Default 10 (see the README's capacity section).
 
 Resources come from the server itself: Panel points a document's stylesheets
 at its CDN unless the page rendering has set the document's ``dist_url``; a
@@ -138,6 +140,7 @@ class Guard:
         self.prefix = getattr(tornado_app, "prefix", "") or ""
         self.app_paths = {self.prefix + route for route in tornado_app.applications}
         self.app_paths |= {path.rstrip("/") + "/" for path in self.app_paths}
+        self._connected = set()
 
     def origins(self):
         return set(bokeh_settings.allowed_ws_origin() or self.tornado_app.websocket_origins)
@@ -145,8 +148,24 @@ class Guard:
     def hosts(self):
         return self.settings.allow_host or default_hosts(sorted(self.origins()))
 
+    def _live_sessions(self):
+        for ctx in self.tornado_app.applications.values():
+            yield from ctx.sessions
+
+    def watch_connections(self):
+        """Remember which sessions have had a websocket (run every second)."""
+        live = {}
+        for session in self._live_sessions():
+            live[session.id] = session
+            if session.connection_count > 0:
+                self._connected.add(session.id)
+        self._connected &= live.keys()
+
     def sessions(self):
-        return sum(len(ctx.sessions) for ctx in self.tornado_app.applications.values())
+        """Open pages: connected, or served and not connected yet."""
+        self.watch_connections()
+        return sum(1 for s in self._live_sessions()
+                   if s.connection_count > 0 or s.id not in self._connected)
 
     def refusal(self, request):
         """``(status, reason)`` to refuse ``request`` with, or None to let it through."""
@@ -293,6 +312,9 @@ def on_server_loaded(server_context, *, parent_pid=None):
     tornado_app = find_tornado_app(server_context.application_context)
     guard = install_guard(tornado_app, settings)
     _keep_unused_sessions(tornado_app)
+    from tornado.ioloop import PeriodicCallback
+    guard.watcher = PeriodicCallback(guard.watch_connections, 1000)
+    guard.watcher.start()
     loop = asyncio.get_event_loop()
     # Replaces Bokeh's handler (which only stops the loop; the interpreter then
     # waits for every worker thread).

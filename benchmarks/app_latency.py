@@ -161,12 +161,13 @@ def _cpu_s(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def soak(browser, n, *, settle_s=40.0, idle_s=10.0):
+def soak(browser, n, *, settle_s=80.0, idle_s=10.0):
     """N pages opened at once, one round of changes, all closed: load times,
     outside requests, console errors, memory and idle CPU afterwards."""
     with serve("app") as (url, proc):
         origin = url.rsplit("/", 1)[0]
         rss_before = rss_kib(proc.pid)
+        cpu_start = _cpu_s(proc.pid)
         contexts, pages, outside, errors, t_open = [], [], [], [], {}
         t0 = time.monotonic()
         for i in range(n):
@@ -187,20 +188,25 @@ def soak(browser, n, *, settle_s=40.0, idle_s=10.0):
                 timeout=600_000)
             loads.append(1000 * (time.monotonic() - t_open[i]))
         all_up_s = time.monotonic() - t0
+        cpu_loads = _cpu_s(proc.pid) - cpu_start
         for pg in pages:
             pg.evaluate(HELPERS)
         rss_open = rss_kib(proc.pid)
         view, js, attr, kind, source = SCENARIOS["z (response view)"]
+        cpu0 = _cpu_s(proc.pid)
         changes = measure_concurrent(pages, js, attr, kind, source, 1)
+        cpu_changes = _cpu_s(proc.pid) - cpu0
         for ctx in contexts:
             ctx.close()
-        # Bokeh drops a closed page's session after its unused lifetime (15 s,
-        # checked every 17 s).
+        # Bokeh drops a closed page's session once unused for 60 s
+        # (app.server.UNUSED_SESSION_S), checked every 17 s.
         time.sleep(settle_s)
         cpu0 = _cpu_s(proc.pid)
         time.sleep(idle_s)
         idle = (_cpu_s(proc.pid) - cpu0) / idle_s
         return {"pages": n, "first_load": _stats(loads), "all_up_s": all_up_s,
+                "server_cpu_per_page_s": cpu_loads / n,
+                "server_cpu_per_change_ms": 1000 * cpu_changes / (2 * n),
                 "z_change_all_pages": _stats(changes),
                 "outside_requests": len(outside), "outside_examples": sorted(set(outside))[:5],
                 "console_errors": len(errors), "console_examples": errors[:5],
@@ -217,6 +223,9 @@ def render_soak(r):
         f"| first complete page, median / p95 / max (s) | {f['median_ms'] / 1e3:.1f} / "
         f"{f['p95_ms'] / 1e3:.1f} / {f['max_ms'] / 1e3:.1f} |",
         f"| all pages up (s) | {r['all_up_s']:.1f} |",
+        f"| server CPU per page opened (s) | {r['server_cpu_per_page_s']:.2f} |",
+        f"| server CPU per depth change of one page (ms) | "
+        f"{r['server_cpu_per_change_ms']:.0f} |",
         f"| depth change on every page at once, median / p95 (ms) | {z['median_ms']:.0f} / "
         f"{z['p95_ms']:.0f} |",
         f"| requests that left the server | {r['outside_requests']} |",

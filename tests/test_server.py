@@ -241,6 +241,22 @@ def test_session_limit_answers_a_clear_page(monkeypatch):
         _traceback_free(proc)
 
 
+def test_a_closed_page_frees_its_place(monkeypatch):
+    import panel.models  # noqa: F401  (the document's Panel models, client side)
+    from bokeh.client import pull_session
+
+    monkeypatch.setenv("DFCN_MAX_SESSIONS", "1")
+    with _driver.serve("app") as (url, proc):
+        port = _port(url)
+        host = {"Host": f"127.0.0.1:{port}"}
+        with pull_session(url=url):  # an open page
+            assert _request(port, "/app", host)[0] == 503
+        time.sleep(2.5)  # the server notices the closed websocket within a second
+        assert _request(port, "/app", host)[0] == 200  # a page served, not connected yet
+        assert _request(port, "/app", host)[0] == 503
+        _traceback_free(proc)
+
+
 # -- Nothing from outside -----------------------------------------------------
 
 def test_a_session_opened_by_websocket_alone_uses_local_resources(served):
