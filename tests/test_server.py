@@ -223,36 +223,26 @@ def test_invalid_setting_stops_panel_serve():
 
 # -- Session limit ------------------------------------------------------------
 
-def test_session_limit_answers_a_clear_page(monkeypatch):
+def test_session_limit_answers_a_clear_page_and_a_closed_page_frees_its_place(monkeypatch):
+    import panel.models  # noqa: F401  (the document's Panel models, client side)
+    from bokeh.client import pull_session
+
     monkeypatch.setenv("DFCN_MAX_SESSIONS", "2")
     with _driver.serve("app") as (url, proc):
         port = _port(url)
         host = {"Host": f"127.0.0.1:{port}"}
-        for _ in range(2):
-            assert _request(port, "/app", host)[0] == 200
-        t0 = time.monotonic()
-        status, headers, body = _request(port, "/app", host)
-        assert time.monotonic() - t0 < 5
-        assert status == 503 and "is full" in body and "2 open pages" in body, (status, body)
-        assert headers.get("Retry-After") == str(app_server.RETRY_AFTER_S)
-        # What is not a new page still answers.
-        assert _request(port, "/liveness", host)[0] == 200
-        assert _request(port, "/static/js/bokeh.min.js", host)[0] == 200
-        _traceback_free(proc)
-
-
-def test_a_closed_page_frees_its_place(monkeypatch):
-    import panel.models  # noqa: F401  (the document's Panel models, client side)
-    from bokeh.client import pull_session
-
-    monkeypatch.setenv("DFCN_MAX_SESSIONS", "1")
-    with _driver.serve("app") as (url, proc):
-        port = _port(url)
-        host = {"Host": f"127.0.0.1:{port}"}
         with pull_session(url=url):  # an open page
-            assert _request(port, "/app", host)[0] == 503
+            assert _request(port, "/app", host)[0] == 200  # served, not connected yet
+            t0 = time.monotonic()
+            status, headers, body = _request(port, "/app", host)
+            assert time.monotonic() - t0 < 5
+            assert status == 503 and "is full" in body and "2 open pages" in body, (status, body)
+            assert headers.get("Retry-After") == str(app_server.RETRY_AFTER_S)
+            # What is not a new page still answers.
+            assert _request(port, "/liveness", host)[0] == 200
+            assert _request(port, "/static/js/bokeh.min.js", host)[0] == 200
         time.sleep(2.5)  # the server notices the closed websocket within a second
-        assert _request(port, "/app", host)[0] == 200  # a page served, not connected yet
+        assert _request(port, "/app", host)[0] == 200
         assert _request(port, "/app", host)[0] == 503
         _traceback_free(proc)
 
