@@ -268,8 +268,8 @@ import os, time
 def _sleepy(*args, **kwargs):
     open(os.environ["DFCN_TEST_SLOW_MARK"], "a").write(f"{os.getpid()}\\n")
     time.sleep(600)
-import dfcn, dfcn.slab as _slab_module
-_slab_module.slab = dfcn.slab = _sleepy
+import sys, dfcn, dfcn.slab  # dfcn.slab is the function; the module is in sys.modules
+sys.modules["dfcn.slab"].slab = dfcn.slab = _sleepy
 """
 
 

@@ -26,7 +26,7 @@ from app import _driver
 from app import server as app_server
 
 ROOT = Path(__file__).resolve().parents[1]
-SLOW_URL = "?orientation=vertical&view=slab&bc0=1e6"
+SLOW_URL = "?orientation=vertical&view=slab"
 
 SLEEPY_SITE = '''
 import os, time
@@ -34,9 +34,8 @@ def _sleepy(*args, **kwargs):
     open(os.environ["DFCN_TEST_SLOW_MARK"], "a").write(f"{os.getpid()}\\n")
     time.sleep(600)
     raise RuntimeError("unreachable")
-import dfcn, dfcn.slab as _slab_module
-_slab_module.slab = _sleepy
-dfcn.slab = _sleepy
+import sys, dfcn, dfcn.slab  # dfcn.slab is the function; the module is in sys.modules
+sys.modules["dfcn.slab"].slab = dfcn.slab = _sleepy
 '''
 
 
@@ -106,21 +105,23 @@ def served():
 
 # -- SIGTERM ------------------------------------------------------------------
 
+@pytest.mark.browser
 def test_sigterm_stops_the_server_with_a_slow_solve_in_flight(tmp_path, monkeypatch):
     (tmp_path / "sitecustomize.py").write_text(SLEEPY_SITE)
     mark = tmp_path / "slow_started"
     monkeypatch.setenv("PYTHONPATH", str(tmp_path) + os.pathsep
                        + os.environ.get("PYTHONPATH", ""))
     monkeypatch.setenv("DFCN_TEST_SLOW_MARK", str(mark))
-    with _driver.serve("app") as (url, proc):
-        port = _port(url)
-        status, _, page = _request(port, "/app" + SLOW_URL, {"Host": f"127.0.0.1:{port}"})
-        assert status == 200, page[-2000:]
-        deadline = time.monotonic() + 60
+    playwright = pytest.importorskip("playwright.sync_api")
+    with _driver.serve("app") as (url, proc), playwright.sync_playwright() as p:
+        browser = _driver.launch(p)
+        page = browser.new_page()
+        page.goto(url + SLOW_URL)  # as a user opens it: the page's own requests
+        deadline = time.monotonic() + 90
         while not (mark.exists() and mark.read_text().strip()):
             assert time.monotonic() < deadline, "the slow solve never started"
             assert proc.poll() is None
-            time.sleep(0.2)
+            page.wait_for_timeout(200)
         solver_pids = {int(p) for p in mark.read_text().split()}
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
@@ -136,6 +137,7 @@ def test_sigterm_stops_the_server_with_a_slow_solve_in_flight(tmp_path, monkeypa
             while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert not Path(f"/proc/{pid}").exists(), f"solver process {pid} survived"
+        browser.close()
 
 
 # -- Host and Origin allow-lists ---------------------------------------------
