@@ -8,7 +8,14 @@
 #   DFCN_ALLOW_WEBSOCKET_ORIGIN  comma-separated host[:port] list of browser origins allowed to
 #                                open the app's websocket (default: localhost:$DFCN_PORT and
 #                                127.0.0.1:$DFCN_PORT, i.e. local browsers only)
-#   DFCN_NUM_PROCS               number of server processes; 0 = one per CPU     (default 1)
+#   DFCN_ALLOW_HOST              comma-separated host[:port] list the HTTP Host header must match
+#                                (default: the websocket origins; blocks DNS rebinding)
+#   DFCN_NUM_PROCS               number of server processes; 0 = one per CPU, at most 4 per CPU
+#                                (default 1)
+#   DFCN_MAX_SESSIONS            open pages per process, then a "server full" page (503);
+#                                0 = no limit (default 10)
+# Publish the port under the same number (-p 127.0.0.1:5006:5006) or list the address the
+# browser uses in DFCN_ALLOW_WEBSOCKET_ORIGIN (and so in the Host allow-list).
 # Arguments after the image name are passed on to `panel serve` (e.g. --prefix /dfcn).
 #
 # BASE must provide python3 (>= 3.11) with the venv module: python:3.12-slim does, and so does

@@ -8,6 +8,7 @@ seconds whatever is running.  Invalid settings stop the server at start.
 
 import os
 import pathlib
+import signal
 import sys
 
 try:  # run from a checkout without installing dfcn
@@ -25,6 +26,10 @@ except ValueError as error:
 
 # Workers forked by --num-procs inherit this; each tells itself apart by pid.
 _PARENT_PID = os.getpid()
+# Until the server's own handler is installed, and for good in the parent of
+# --num-procs workers (which never runs an event loop): SIGTERM exits at once,
+# also as PID 1 of a container, where the default action would be ignored.
+signal.signal(signal.SIGTERM, server.exit_now)
 
 
 def on_server_loaded(server_context):

@@ -268,6 +268,13 @@ def _exit_soon(grace):
     timer.start()
 
 
+def exit_now(signum=None, frame=None):
+    """A ``signal.signal`` handler: leave at once (the workers of a
+    ``--num-procs`` parent follow it, see :func:`_die_with_parent`)."""
+    print("dfcn: received SIGTERM, exiting", file=sys.stderr, flush=True)
+    os._exit(0)
+
+
 def on_sigterm(loop=None):
     """Stop this server process now: kill the slow solves, stop the event loop
     (Bokeh then stops the server), and exit within :data:`EXIT_GRACE_S`."""

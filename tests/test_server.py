@@ -130,8 +130,10 @@ def test_sigterm_stops_the_server_with_a_slow_solve_in_flight(tmp_path, monkeypa
         except subprocess.TimeoutExpired:
             pytest.fail("panel serve still running 8 s after SIGTERM")
         elapsed = time.monotonic() - t0
-        assert proc.returncode == 0, Path(proc.log_path).read_text()[-3000:]
+        log = Path(proc.log_path).read_text(errors="replace")
+        assert proc.returncode == 0, log[-3000:]
         assert elapsed < 5, elapsed
+        assert "dfcn: received SIGTERM, shutting down" in log, log[-3000:]
         for pid in solver_pids - {proc.pid}:  # a solver in a child process dies too
             deadline = time.monotonic() + 5
             while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
