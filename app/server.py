@@ -3,7 +3,8 @@ limit, and a SIGTERM that stops the process whatever is running.
 
 Installed once per server process by ``app/app_hooks.py`` (Bokeh's
 directory-app lifecycle hooks, so it works for ``panel serve app`` and in the
-container alike); nothing here runs per session.
+container alike); per session only :func:`on_session_created` runs, before
+the app builds its document.
 
 Settings (environment variables, read when the server starts)
 
