@@ -25,6 +25,8 @@ class InputTypeError(TypeError, ValueError):
 
 def _short(value):
     """``repr(value)``, shortened for huge integers and long reprs."""
+    if isinstance(value, np.generic):
+        value = value.item()        # 2.0, not np.float64(2.0)
     if isinstance(value, numbers.Integral) and not isinstance(value, bool):
         try:
             text = str(int(value))
@@ -116,12 +118,13 @@ def real_scalar(name, value, *, low=None, high=None, low_open=False,
 
 
 def real_array(name, value, *, low=None, low_open=False, ndim=None,
-               allowed=None, min_size=1):
+               allowed=None, min_size=1, at_least_1d=False):
     """Return ``value`` as a finite float array, or raise ``ValueError``.
 
     Ragged nestings, complex values, strings and objects are refused with
     an :class:`InputTypeError`; integers too large for a float with a
-    ``ValueError``.
+    ``ValueError``.  With ``at_least_1d`` a scalar becomes a 1-element array
+    before the ``ndim`` check.
 
     Examples
     --------
@@ -154,6 +157,8 @@ def real_array(name, value, *, low=None, low_open=False, ndim=None,
                          "an integer too large for a float") from None
     except (TypeError, ValueError):
         raise bad_type() from None
+    if at_least_1d:
+        arr = np.atleast_1d(arr)
     if ndim is not None and arr.ndim != ndim:
         raise ValueError(f"{name} must be a {ndim}-dimensional array; got "
                          f"shape {arr.shape}")
@@ -165,7 +170,7 @@ def real_array(name, value, *, low=None, low_open=False, ndim=None,
         bad = arr <= low if low_open else arr < low
         if np.any(bad):
             raise ValueError(f"{name} must be {rng}; got minimum "
-                             f"{arr.min()!r}")
+                             f"{float(arr.min())!r}")
     return arr
 
 

@@ -179,6 +179,12 @@ class GridSolver:
         if radius <= lev.radius:
             return lev
         h = lev.h
+        estimate = 0.5 * math.pi * ((radius / h) ** 2 - (lev.radius / h) ** 2)
+        if estimate > 2 * _MAX_NODES:       # refuse before building the grid
+            raise ValueError(
+                f"the wavevector grid would need about {estimate:.3g} "
+                f"eigen-solves (limit {_MAX_NODES:.0e}); use a larger rtol, a "
+                "narrower x-y window or smaller depths")
         n = int(math.floor(radius / h))
         i, j = np.meshgrid(np.arange(n + 1), np.arange(-n, n + 1), indexing="ij")
         i, j = i.ravel(), j.ravel()

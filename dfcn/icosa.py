@@ -280,7 +280,8 @@ def _tables(tets, inverse):
 
 
 def _check_P(P):
-    P = np.asarray(P, dtype=float)
+    P = real_array("P", P, allowed="(real chain densities, the direction "
+                   "axis of length 20 first)")
     if P.shape[:1] != (_N,):
         raise ValueError(f"P must have the direction axis (length 20) first; "
                          f"got shape {P.shape}")
@@ -451,8 +452,10 @@ def icosa_fixed_point(p=None, *, beta=_SQRT5, u=None, log_P=None):
                              "to zero over every tetrahedron); its distance "
                              f"from W is {np.max(np.abs(off)):.3g}")
     if np.max(np.abs(f)) > 700.0:
-        raise ValueError("the fixed point's densities must stay within "
-                         "e^-700 .. e^700 (|log P| <= 700); got "
+        given = ("p and beta" if p is not None else
+                 "u" if u is not None else "log_P")
+        raise ValueError(f"{given} must keep the fixed point's densities "
+                         "within e^-700 .. e^700 (|log P| <= 700); got "
                          f"max |log P| = {np.max(np.abs(f)):g}")
     P = np.exp(f)
     for arr in (P, f):

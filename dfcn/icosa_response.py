@@ -35,7 +35,7 @@ import numpy as np
 
 from . import _icosa_grid as grid
 from . import _icosa_largez as largez
-from ._checks import real_array, real_scalar
+from ._checks import _short, real_array, real_scalar
 from .icosa import IcosaFixedPoint, icosa_fixed_point, icosa_star
 
 __all__ = ["GaussianLoad3D", "IcosaResponse", "IcosaResponseSolver",
@@ -140,8 +140,8 @@ class GaussianLoad3D:
 
     def profile(self, x, y):
         """The injected perturbation ``p_n(x, y, 0)``, shape (20, ny, nx)."""
-        x = real_array("x", np.atleast_1d(x), ndim=1)
-        y = real_array("y", np.atleast_1d(y), ndim=1)
+        x = real_array("x", x, ndim=1, at_least_1d=True)
+        y = real_array("y", y, ndim=1, at_least_1d=True)
         g = np.exp(-(x[None, :] ** 2 + y[:, None] ** 2) / self.width ** 2)
         out = np.zeros((20,) + g.shape)
         out[:10] = self.top_amplitudes()[:, None, None] * g
@@ -205,6 +205,10 @@ class IcosaResponse:
     load: GaussianLoad3D
 
 
+#: Largest |x|, |y| (splitting lengths): the window sets the wavevector step.
+_MAX_XY = 1e6
+
+
 def _fixed_point(fixed_point):
     if isinstance(fixed_point, IcosaFixedPoint):
         return fixed_point
@@ -212,7 +216,7 @@ def _fixed_point(fixed_point):
             fixed_point, (numbers.Real, np.floating, np.integer)):
         raise TypeError("fixed_point must be an IcosaFixedPoint (see "
                         "icosa_fixed_point) or a float p > 1; got "
-                        f"{fixed_point!r}")
+                        f"{_short(fixed_point)}")
     p = real_scalar("fixed_point", fixed_point, low=1.0, low_open=True,
                     allowed="> 1 (p of icosa_fixed_point; p = 1 is the "
                             "isotropic point, p < 1 has no decaying response)")
@@ -222,13 +226,18 @@ def _fixed_point(fixed_point):
 def _check(fixed_point, load, x, y, z, rtol, fields, z_low_open=False):
     fp = _fixed_point(fixed_point)
     if not isinstance(load, GaussianLoad3D):
-        raise TypeError(f"load must be a GaussianLoad3D; got {load!r}")
+        raise TypeError(f"load must be a GaussianLoad3D; got {_short(load)}")
     if fields not in _FIELDS:
         raise ValueError(f"fields must be one of {_FIELDS}; got {fields!r}")
     rtol = real_scalar("rtol", rtol, low=_RTOL_RANGE[0], high=_RTOL_RANGE[1])
-    x = real_array("x", np.atleast_1d(x), ndim=1)
-    y = real_array("y", np.atleast_1d(y), ndim=1)
-    z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0, low_open=z_low_open,
+    x = real_array("x", x, ndim=1, at_least_1d=True)
+    y = real_array("y", y, ndim=1, at_least_1d=True)
+    for name, v in (("x", x), ("y", y)):
+        if np.max(np.abs(v)) > _MAX_XY:
+            raise ValueError(f"{name} must satisfy |{name}| <= {_MAX_XY:g} "
+                             "(splitting lengths); got max "
+                             f"|{name}| = {float(np.max(np.abs(v)))!r}")
+    z = real_array("z", z, ndim=1, at_least_1d=True, low=0.0, low_open=z_low_open,
                    allowed=("> 0" if z_low_open else ">= 0")
                    + " (depth below the loaded surface)")
     return fp, x, y, z, rtol

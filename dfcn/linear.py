@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import InputTypeError, _short, real_array
+from ._fixedset import FixedPoint
 from .star import boltzmann_jacobian
 
 __all__ = ["FourierOperator", "fourier_operator"]
@@ -74,8 +76,15 @@ def fourier_operator(fp, q):
     >>> op.M.shape, op.lift.shape, op.active
     ((2, 4, 4), (2, 6, 4), array([0, 1, 3, 4]))
     """
+    if not isinstance(fp, FixedPoint):
+        raise InputTypeError("fp must be a FixedPoint (see dfcn.fixed_point); "
+                             f"got {_short(fp)}")
     star = fp.star
-    q = np.atleast_1d(np.asarray(q, dtype=float))
+    q = real_array("q", q, ndim=1, at_least_1d=True,
+                   allowed="(1-D, |q| <= 1e100)")
+    if np.any(np.abs(q) > 1e100):
+        raise ValueError("q must satisfy |q| <= 1e100 (1-D); got max |q| = "
+                         f"{float(np.max(np.abs(q)))!r}")
     J = boltzmann_jacobian(fp.P)
     active = np.flatnonzero(star.vz != 0)
     lateral = np.flatnonzero(star.vz == 0)

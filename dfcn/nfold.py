@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from ._checks import real_array, real_scalar
+from ._checks import _short, real_array, real_scalar
 
 __all__ = ["NFoldStar", "nfold_star", "NFoldSymmetricBlock",
            "nfold_symmetric_block",
@@ -118,14 +118,14 @@ def _check_splittings(n, splittings):
             ks = tuple(splittings)
         except TypeError:
             raise ValueError(f"splittings must be an integer k or a sequence "
-                             f"of integers; got {splittings!r}") from None
+                             f"of integers; got {_short(splittings)}") from None
     if not ks:
         raise ValueError("splittings must hold at least one multiple k")
     out = []
     for k in ks:
         if isinstance(k, (bool, np.bool_)) or not isinstance(k, numbers.Integral):
             raise ValueError(f"splittings must be integers k with 1 <= k < n/4 "
-                             f"(angles k 2 pi/n below 90 degrees); got {k!r}")
+                             f"(angles k 2 pi/n below 90 degrees); got {_short(k)}")
         k = int(k)
         # k = 1 is always allowed (n = 3 is the unphysical limit case).
         if k < 1 or (k > 1 and 4 * k >= n):
@@ -448,7 +448,7 @@ class NFoldSlab:
 
     def __call__(self, z):
         """Force densities at depths ``z`` (array), shape ``(n, nz)``."""
-        z = real_array("z", np.atleast_1d(z))
+        z = real_array("z", z, at_least_1d=True)
         if np.any(z < 0) or np.any(z > self.depth):
             raise ValueError(f"z must lie in [0, depth] = [0, {self.depth:g}]")
         F = np.einsum("jbz,b->jz", self.modes.basis(z, self.depth),
@@ -514,7 +514,7 @@ def _solve_slab(modes, depth, top, bottom):
 def _load(star, name, value, faces):
     if value is None:
         return np.zeros(len(faces))
-    arr = real_array(name, np.atleast_1d(value), low=0.0, ndim=1,
+    arr = real_array(name, value, at_least_1d=True, low=0.0, ndim=1,
                      allowed=">= 0 (force densities)")
     if arr.size != len(faces):
         raise ValueError(f"{name} must hold {len(faces)} force densities, one "
@@ -724,7 +724,7 @@ def nfold_negativity_depth(star, top, bottom=None, *, splittings=1,
         lo = d
     if hi is None:
         return float("inf")
-    while hi - lo > xtol:
+    while hi - lo > max(xtol, 2.0 * np.spacing(hi)):   # ends at adjacent floats
         mid = 0.5 * (lo + hi)
         if _has_negative(modes, mid, top, bottom):
             hi = mid

@@ -899,8 +899,8 @@ class ResponseSolver:
             raise ValueError(f"fields must be 'all' or 'sigma_zz'; got {fields!r}")
         zz_only = fields == "sigma_zz"
         x_in, z_in = x, z
-        x = real_array("x", np.atleast_1d(x_in), ndim=1)
-        z = real_array("z", np.atleast_1d(z_in), ndim=1, low=0.0,
+        x = real_array("x", x_in, ndim=1, at_least_1d=True)
+        z = real_array("z", z_in, ndim=1, at_least_1d=True, low=0.0,
                        allowed=">= 0 (depth below the loaded surface)")
         for name, v in (("x", x), ("z", z)):
             if np.abs(v).max() > _X_MAX:
@@ -1120,8 +1120,8 @@ class ResponseSolver:
         >>> h.method, h.slow
         ('graded', False)
         """
-        x = real_array("x", np.atleast_1d(x), ndim=1)
-        z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
+        x = real_array("x", x, ndim=1, at_least_1d=True)
+        z = real_array("z", z, ndim=1, at_least_1d=True, low=0.0)
         nx = x.size
         if self.graded:
             k = self._rule.widths(x, z)
@@ -1418,9 +1418,12 @@ def asymptotic_response(star, p, x, z, force_z, force_x=0.0, *,
     c, D = _slow_branches(fp)
     fz = real_scalar("force_z", force_z)
     fx = real_scalar("force_x", force_x)
-    x = real_array("x", np.atleast_1d(x), ndim=1)
-    z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0, low_open=True,
-                   allowed="> 0")
+    x = real_array("x", x, ndim=1, at_least_1d=True)
+    z = real_array("z", z, ndim=1, at_least_1d=True, low=1e-100,
+                   allowed="in [1e-100, 1e9] (a large-depth form)")
+    if np.any(z > 1e9):
+        raise ValueError("z must be in [1e-100, 1e9] (a large-depth form); "
+                         f"got maximum {float(z.max())!r}")
     f = np.array([fx - c[1] * fz, c[0] * fz - fx]) / (c[0] - c[1])
     zz = z[:, None, None]
     G = np.exp(-(x[None, :, None] - c * zz) ** 2 / (4 * D * zz)) / np.sqrt(

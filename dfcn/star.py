@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import flag, real_scalar
+from ._checks import flag, real_array, real_scalar
 
 __all__ = ["Star", "boltzmann", "boltzmann_jacobian", "stress", "Stress",
            "as_star"]
@@ -259,12 +259,8 @@ def as_star(star):
 
 def _densities(P):
     """``P`` as a float array with the direction axis (length 6) first."""
-    try:
-        P = np.asarray(P, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError("P must be an array of real chain densities with "
-                         f"the direction axis (length 6) first; got {P!r}"
-                         ) from None
+    P = real_array("P", P, allowed="(real chain densities, the direction "
+                   "axis of length 6 first)")
     if P.shape[:1] != (6,):
         raise ValueError(f"P must have the direction axis (length 6) first; "
                          f"got shape {P.shape}")

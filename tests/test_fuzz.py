@@ -197,6 +197,26 @@ def _cases():
              {"fp": [None, fp], "q": ARRAYS + [[1e308]], "azimuth": SCALARS}),
         Case("icosa_boltzmann", dfcn.icosa_boltzmann,
              {"P": np.asarray(ifp.P)}, {"P": ARRAYS}),
+        Case("icosa_boltzmann_jacobian", dfcn.icosa_boltzmann_jacobian,
+             {"P": np.asarray(ifp.P), "fusion": True},
+             {"P": ARRAYS, "fusion": SCALARS}),
+        Case("fourier_operator", dfcn.fourier_operator,
+             {"fp": fp, "q": [0.5, 1.0]}, {"fp": [None, 3.0, ifp], "q": ARRAYS}),
+        Case("GaussianLoad3D", dfcn.GaussianLoad3D,
+             {"amplitudes": {0: 1.0}, "width": 1.0},
+             {"amplitudes": LOADS + [{12: 1.0}, {20: 1.0}], "width": SCALARS}),
+        Case("icosa_response", dfcn.icosa_response,
+             {"fixed_point": ifp, "load": dfcn.GaussianLoad3D({0: 1.0}, 2.0),
+              "x": [0.0, 1.0], "y": [0.0], "z": [1.0], "rtol": 1e-2},
+             {"fixed_point": [None, "p", 0.5, 10**400, math.nan, fp],
+              "load": [None, 3.0, _load()], "x": ARRAYS, "y": ARRAYS,
+              "z": ARRAYS, "rtol": SCALARS}),
+        Case("icosa_large_depth", dfcn.icosa_large_depth,
+             {"fixed_point": ifp, "load": dfcn.GaussianLoad3D({0: 1.0}, 2.0),
+              "x": [0.0, 1.0], "y": [0.0], "z": [10.0], "rtol": 1e-2},
+             {"fixed_point": [None, 0.5, fp], "x": ARRAYS, "y": ARRAYS,
+              "z": ARRAYS, "rtol": SCALARS,
+              "form": ["fast", None, 3, True]}),
         Case("icosa_stress", dfcn.icosa_stress, {"P": np.asarray(ifp.P)},
              {"P": ARRAYS}),
     ]
@@ -324,9 +344,13 @@ def test_the_valid_calls_are_valid():
         assert outcome == "ok", (case.name, value)
 
 
+#: Public functions that take no argument (nothing to fuzz).
+NO_ARGUMENTS = {"icosa_star"}
+
+
 def test_every_public_function_is_fuzzed():
     covered = {c.name.split("(")[0].split(".")[0] for c in CASES}
-    covered |= {"ResponseSolver"}
     functions = {n for n in dfcn.__all__
-                 if callable(getattr(dfcn, n)) and not isinstance(getattr(dfcn, n), type)}
-    assert functions <= covered | {"Star", "GaussianLoad"}, sorted(functions - covered)
+                 if callable(getattr(dfcn, n))
+                 and not isinstance(getattr(dfcn, n), type)}
+    assert functions - NO_ARGUMENTS <= covered, sorted(functions - covered)
