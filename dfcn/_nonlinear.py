@@ -314,15 +314,17 @@ def continuation(disc, *, tol, scale, seed=None, report=None, tmin=1e-3):
     ``t / t_last``; the step doubles after an easy Newton solve (<= 4
     steps) and halves after a failure.  Returns ``(u, t_reached,
     newton_its, linear_its, steps)``; ``t_reached < 1`` when a step below
-    ``tmin`` failed.
+    ``tmin`` failed.  ``report(t_target, t_reached, it, step)`` after every
+    Newton step.
     """
     nits = lits = steps = 0
+    t = 0.0
 
     def attempt(u0, tn):
         nonlocal nits, lits, steps
         un, it, li, ok = newton(disc, u0, tn, tol=tol, scale=scale,
                                 report=None if report is None else
-                                (lambda i, s: report(tn, i, s)))
+                                (lambda i, s: report(tn, t, i, s)))
         nits += it
         lits += li
         steps += 1
@@ -333,7 +335,7 @@ def continuation(disc, *, tol, scale, seed=None, report=None, tmin=1e-3):
         u, ok, _ = attempt(seed, 1.0)
         if ok:
             return u, 1.0, nits, lits, steps
-    u, t, dt = np.zeros(disc.shape), 0.0, 1.0
+    u, dt = np.zeros(disc.shape), 1.0
     while t < 1.0:
         tn = min(1.0, t + dt)
         un, ok, it = attempt(u * (tn / t) if t > 0 else u, tn)

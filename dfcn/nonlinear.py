@@ -235,9 +235,9 @@ def nonlinear_response(star, p, load, x, z, *, depth=None, rtol=1e-6,
     for n, an in zip(star.top, a):
         if an < -fp.P[n]:
             raise ValueError(
-                f"load amplitude a_{n} = {an!r} makes the entering density "
+                f"load amplitude a_{n} = {float(an)!r} makes the entering density "
                 f"P*_{n} + a_{n} negative: a_{n} must be >= -P*_{n} = "
-                f"{-fp.P[n]!r}")
+                f"{-float(fp.P[n])!r}")
     x = real_array("x", np.atleast_1d(x), ndim=1)
     z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
     if not semi and z.max() > depth:
@@ -270,14 +270,15 @@ def nonlinear_response(star, p, load, x, z, *, depth=None, rtol=1e-6,
     counts = {"newton": 0, "linear": 0, "steps": 0}
 
     def report_for(grid):
-        def report(t, it, step):
+        def report(t, reached, it, step):
             if callback is not None:
                 res = callback(NonlinearProgress("newton", float(t), int(it),
                                                  float(step), grid))
                 if res is False:
                     raise NonlinearSolveError(
                         "nonlinear_response cancelled by the callback at "
-                        f"amplitude fraction {t:.4g}", float(t))
+                        f"amplitude fraction {reached:.4g} (solving for "
+                        f"{t:.4g})", float(reached))
         return report
 
     scale = max(amax, 1e-300)
