@@ -83,7 +83,8 @@ class ZMap:
 class Discretisation:
     """The discrete system on one grid (N points in x, K intervals in s)."""
 
-    def __init__(self, star, Pstar, top_amps, width, L, N, zmap, K):
+    def __init__(self, star, Pstar, top_amps, width, L, N, zmap, K,
+                 xderiv="spectral"):
         self.star = star
         self.Pstar = np.asarray(Pstar, dtype=float)
         self.J0 = boltzmann_jacobian(self.Pstar)
@@ -107,9 +108,14 @@ class Discretisation:
         self.shape = (6, K + 1, N)
         self.size = 6 * (K + 1) * N
         self._pre = None
+        self.xderiv = xderiv
 
     # -- operators -----------------------------------------------------
     def dx(self, u):
+        if self.xderiv == "fd4":
+            h = self.L / self.N
+            r = lambda k: np.roll(u, -k, axis=-1)  # noqa: E731
+            return (8 * (r(1) - r(-1)) - (r(2) - r(-2))) / (12 * h)
         return np.fft.irfft(1j * self.q * np.fft.rfft(u, axis=-1), n=self.N,
                             axis=-1)
 
@@ -350,10 +356,10 @@ def continuation(disc, *, tol, scale, seed=None, report=None, tmin=1e-3):
     return u, t, nits, lits, steps
 
 
-def sparse_jacobian(disc, u, order=2):
+def sparse_jacobian(disc, u, order=4):
     """The Newton matrix with ``d_x`` by periodic central differences
-    (``order`` 2 or 4) as a CSC matrix (the preconditioner of the strong
-    regime, and the straightforward solver of the benchmark)."""
+    (``order`` 2 or 4) as a CSC matrix: the straightforward method of the
+    benchmark (``xderiv="fd4"``, Newton with a sparse direct solver)."""
     from scipy.sparse import coo_matrix
     K, N = disc.K, disc.N
     Jac = boltzmann_jacobian(disc.Pstar[:, None, None] + u)
@@ -403,3 +409,21 @@ def sparse_jacobian(disc, u, order=2):
                                            np.concatenate(cols))),
                    shape=(disc.size, disc.size))
     return A.tocsc()
+
+
+def newton_direct(disc, *, tol, scale, maxiter=30):
+    """Newton's method with a generic sparse LU (``scipy.sparse.linalg.splu``)
+    per step, for the ``xderiv="fd4"`` discretisation (benchmark baseline).
+    Plain continuation: amplitude steps of 1/4."""
+    from scipy.sparse.linalg import splu
+    u = np.zeros(disc.shape)
+    its = 0
+    for t in (0.25, 0.5, 0.75, 1.0):
+        for _ in range(maxiter):
+            F = disc.residual(u, t)
+            du = splu(sparse_jacobian(disc, u, order=4)).solve(-F)
+            u = u + du.reshape(disc.shape)
+            its += 1
+            if np.max(np.abs(du)) <= tol * scale:
+                break
+    return u, its

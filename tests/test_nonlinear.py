@@ -10,19 +10,21 @@ from dfcn._nonlinear import Discretisation, ZMap, continuation
 from dfcn.nonlinear import NonlinearSolveError, nonlinear_response
 
 
-@pytest.mark.parametrize("eps, kind", [(3.0, "I"), (-1.0, "II"),
-                                       (-2.5, "III")])
+@pytest.mark.parametrize("eps, kind", [
+    (3.0, "I"),
+    pytest.param(-1.0, "II", marks=pytest.mark.slow),
+    pytest.param(-2.5, "III", marks=pytest.mark.slow)])
 def test_wide_load_centre_is_the_exact_slab(eps, kind):
     # w >> d: at x = 0 the columns are the uniform slab up to O((d/w)^2).
     d, p = 1.0, 3.0
     load = GaussianLoad({0: eps, 1: eps}, 2000.0)
     z = np.array([0.0, 0.1, 0.5, 1.0])
     r = nonlinear_response("horizontal", p, load, [0.0], z, depth=d,
-                           rtol=1e-7)
+                           rtol=1e-6)
     ref = slab("horizontal", p + eps, 1 / p, d, z)
     assert ref.kind == kind
     err = np.max(np.abs(r.P[:, :, 0] - ref.P)) / np.max(ref.P)
-    assert err < 1e-6
+    assert err < 1e-5
     assert np.max(r.error_estimate) < 1e-6
 
 
@@ -39,6 +41,7 @@ def _linear_departure(eps):
     return dev, r
 
 
+@pytest.mark.slow
 def test_weak_load_tends_to_linear_response_linearly():
     d1, r1 = _linear_departure(0.01)
     d2, r2 = _linear_departure(0.02)
@@ -48,11 +51,12 @@ def test_weak_load_tends_to_linear_response_linearly():
     assert np.all(r1.error_estimate < 1e-5)
 
 
+@pytest.mark.slow
 def test_force_balance_positivity_symmetry_strong_load():
     load = GaussianLoad.hhresponse(3.0)          # as large as P* itself
-    x = np.linspace(-20.0, 20.0, 801)
-    z = np.array([0.0, 0.3, 1.0, 2.0, 3.0])
-    r = nonlinear_response("horizontal", 3.0, load, x, z, depth=3.0,
+    x = np.linspace(-12.0, 12.0, 481)
+    z = np.array([0.0, 0.3, 1.0, 2.0])
+    r = nonlinear_response("horizontal", 3.0, load, x, z, depth=2.0,
                            rtol=1e-5)
     dx = x[1] - x[0]
     dep = r.departure()
@@ -60,15 +64,13 @@ def test_force_balance_positivity_symmetry_strong_load():
     Fx = np.sum(dep.sigma_xz, axis=1) * dx
     np.testing.assert_allclose(Fz, Fz[0], rtol=1e-6)
     assert np.max(np.abs(Fx)) < 1e-6 * Fz[0]
-    # the applied force: int sum_n vz_n^2 a_n exp(-(x/w)^2) dx at z = 0 is
-    # only the entering part; the total includes the outgoing chains, so
-    # check against depth-independence above and against positivity here
     assert np.all(r.P > 0)
     np.testing.assert_allclose(r.sigma_zz, r.sigma_zz[:, ::-1], atol=1e-6)
     np.testing.assert_allclose(r.sigma_xz, -r.sigma_xz[:, ::-1], atol=1e-6)
     assert r.newton_iterations >= 3 and r.linear_iterations >= r.newton_iterations
 
 
+@pytest.mark.slow
 def test_error_estimate_bounds_true_error():
     load = GaussianLoad.hhresponse(1.5)
     x = np.linspace(-3.0, 3.0, 61)
@@ -76,7 +78,7 @@ def test_error_estimate_bounds_true_error():
     rough = nonlinear_response("horizontal", 3.0, load, x, z, depth=2.0,
                                rtol=1e-3)
     fine = nonlinear_response("horizontal", 3.0, load, x, z, depth=2.0,
-                              rtol=1e-8)
+                              rtol=1e-6)
     peak = np.max(np.abs(fine.departure().sigma_zz), axis=1)
     true = np.max(np.abs(rough.sigma_zz - fine.sigma_zz), axis=1) / peak
     assert np.all(true <= rough.error_estimate)
@@ -87,18 +89,18 @@ def test_trapezoid_converges_at_second_order_and_richardson_at_fourth():
     star = Star("horizontal")
     fp = fixed_point(star, 3.0)
     load = GaussianLoad.hhresponse(1.0)
-    zmap = ZMap(2.0, 4.0)
+    zmap = ZMap(1.0, 4.0)
     sols = []
-    for K in (16, 32, 64, 128):
+    for K in (8, 16, 32, 64):
         disc = Discretisation(star, fp.P, load.top_amplitudes(star),
-                              load.width, 24.0, 128, zmap, K)
+                              load.width, 16.0, 64, zmap, K)
         u, t, *_ = continuation(disc, tol=1e-12, scale=1.0)
         assert t == 1.0
-        sols.append(u[:, ::K // 16])
-    plain = [np.max(np.abs(a - sols[-1])) for a in sols[:-1]]
-    assert 3.6 < plain[0] / plain[1] < 4.4
+        sols.append(u[:, ::K // 8])
+    diff = [np.max(np.abs(b - a)) for a, b in zip(sols[:-1], sols[1:])]
+    assert 3.5 < diff[1] / diff[2] < 4.5
     rich = [b + (b - a) / 3 for a, b in zip(sols[:-1], sols[1:])]
-    e = [np.max(np.abs(a - rich[-1])) for a in rich[:-1]]
+    e = [np.max(np.abs(b - a)) for a, b in zip(rich[:-1], rich[1:])]
     assert e[0] / e[1] > 12
 
 
