@@ -25,15 +25,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
-from scipy.sparse.linalg import LinearOperator, gmres
+from scipy.sparse.linalg import LinearOperator
 
 from .star import boltzmann, boltzmann_jacobian
-
-
-class Cancelled(Exception):
-    """The progress callback asked the solve to stop."""
 
 
 def quadratic_part(u):
@@ -274,6 +269,46 @@ class Compact:
         return X
 
 
+def gmres(A, M, b, *, rtol, restart=40, maxrestarts=10):
+    """Right-preconditioned restarted GMRES (classical Gram-Schmidt twice,
+    BLAS-2 per iteration): ``A(M(y)) = b``, returns ``(x, iterations,
+    converged)`` with ``||b - A x|| <= rtol ||b||``."""
+    n = b.size
+    x = np.zeros(n)
+    bnorm = float(np.linalg.norm(b))
+    if bnorm == 0.0:
+        return x, 0, True
+    r, its = b.copy(), 0
+    V = np.empty((restart + 1, n))
+    for _ in range(maxrestarts):
+        beta = float(np.linalg.norm(r))
+        if beta <= rtol * bnorm:
+            return x, its, True
+        V[0] = r / beta
+        H = np.zeros((restart + 1, restart))
+        e1 = np.zeros(restart + 1)
+        e1[0] = beta
+        for j in range(restart):
+            w = A(M(V[j]))
+            h = V[:j + 1] @ w
+            w -= h @ V[:j + 1]
+            h2 = V[:j + 1] @ w
+            w -= h2 @ V[:j + 1]
+            H[:j + 1, j] = h + h2
+            H[j + 1, j] = hn = float(np.linalg.norm(w))
+            its += 1
+            y, *_ = np.linalg.lstsq(H[:j + 2, :j + 1], e1[:j + 2], rcond=None)
+            res = float(np.linalg.norm(H[:j + 2, :j + 1] @ y - e1[:j + 2]))
+            if hn == 0.0 or res <= rtol * bnorm:
+                break
+            V[j + 1] = w / hn
+        x = x + M(y @ V[:j + 1])
+        r = b - A(x)
+        if float(np.linalg.norm(r)) <= rtol * bnorm * 1.01:
+            return x, its, True
+    return x, its, False
+
+
 def newton(disc, u0, t, *, tol, scale, maxiter=12, report=None):
     """Newton's method for ``disc.residual(u, t) = 0`` from ``u0``; each step
     by GMRES preconditioned by the linear theory about P*.
@@ -283,20 +318,13 @@ def newton(disc, u0, t, *, tol, scale, maxiter=12, report=None):
     called after every step.
     """
     u = u0.copy()
-    M = disc.preconditioner()
     lin = 0
     prev = np.inf
     for it in range(1, maxiter + 1):
         F = disc.residual(u, t)
-        count = [0]
-
-        def cb(_):
-            count[0] += 1
-
-        du, info = gmres(disc.jacobian(u), -F, rtol=1e-5, atol=0.0, M=M,
-                         restart=30, maxiter=10, callback=cb,
-                         callback_type="pr_norm")
-        lin += count[0]
+        du, count, _ = gmres(disc.jacobian(u).matvec,
+                             disc.fourier_precondition, -F, rtol=1e-5)
+        lin += count
         if not np.all(np.isfinite(du)):
             return u, it, lin, False
         step = float(np.max(np.abs(du)))

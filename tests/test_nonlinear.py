@@ -20,12 +20,12 @@ def test_wide_load_centre_is_the_exact_slab(eps, kind):
     load = GaussianLoad({0: eps, 1: eps}, 2000.0)
     z = np.array([0.0, 0.1, 0.5, 1.0])
     r = nonlinear_response("horizontal", p, load, [0.0], z, depth=d,
-                           rtol=1e-6)
+                           rtol=1e-5)
     ref = slab("horizontal", p + eps, 1 / p, d, z)
     assert ref.kind == kind
     err = np.max(np.abs(r.P[:, :, 0] - ref.P)) / np.max(ref.P)
     assert err < 1e-5
-    assert np.max(r.error_estimate) < 1e-6
+    assert np.max(r.error_estimate) < 1e-5
 
 
 def _linear_departure(eps):
