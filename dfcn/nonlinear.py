@@ -163,7 +163,7 @@ def _rates(fp, semi_infinite):
 
 def nonlinear_response(star, p, load, x, z, *, depth=None, rtol=1e-6,
                        anisotropy=None, tilt=None, callback=None,
-                       max_points=2 ** 22):
+                       max_points=2 ** 21):
     """Steady Eq. discretemaster under a Gaussian load, all nonlinear terms.
 
     Parameters
@@ -327,7 +327,7 @@ def nonlinear_response(star, p, load, x, z, *, depth=None, rtol=1e-6,
                                up if semi else None, ntol * scale)
         if np.max(est) <= rtol:
             break
-        grow_x = parts["x"] > 0.25 * rtol
+        grow_x = np.max(parts["x"]) > 0.25 * rtol
         grow_z = np.max(parts["z"]) > 0.5 * rtol
         N2 = 2 * N if grow_x else N
         if 6 * N2 * (2 * K + 1) > max_points or not (grow_x or grow_z):
@@ -409,8 +409,7 @@ def _estimate(star, fine, rich, zmap, z, up, newton_abs):
                            for a, b in zip(sr, other)], axis=0) / peak
     U = np.abs(np.fft.rfft(r_z, axis=-1)) * 2.0 / df.N
     nq = U.shape[-1]
-    e_x = float(np.max(np.sum(U[..., 3 * nq // 4:], axis=-1), axis=0).max()
-                / peak.min())
+    e_x = np.max(np.sum(U[..., 3 * nq // 4:], axis=-1), axis=0) / peak
     edge = np.max(np.abs(r_z[..., [0, 1, -1]]), axis=(0, 2)) / peak
     est = e_z + e_x + edge + 10 * newton_abs / peak
     if up is not None:
