@@ -65,6 +65,8 @@ OUT = HERE / "out"
 #: each with ``run(quick) -> dict`` and ``report(res) -> str`` (a markdown
 #: section); run after the solver benchmarks above, in this order.
 SECTIONS = ("isotropic", "icosa_response")
+#: Sections too slow for ``--quick`` (the nonlinear solve: minutes).
+FULL_SECTIONS = ("nonlinear",)
 APP_JSON = OUT / "app_latency.json"
 APP_SCRIPT = HERE / "app_latency.py"
 
@@ -816,7 +818,7 @@ def write_report(res, path, figure):
     else:
         L.append("`benchmarks/out/app_latency.json` not present in this run "
                  "(`--quick` never runs the app benchmark).")
-    for name in SECTIONS:
+    for name in SECTIONS + FULL_SECTIONS:
         if res.get(name) is not None:
             L += ["", importlib.import_module(f"bench_{name}").report(res[name])]
     L.append("")
@@ -944,7 +946,7 @@ def main(argv=None):
             t1 = time.perf_counter()
             res[name] = fn()
             print(f"{name}: {time.perf_counter() - t1:.1f} s", flush=True)
-        for name in SECTIONS:
+        for name in SECTIONS + (() if args.quick else FULL_SECTIONS):
             t1 = time.perf_counter()
             res[name] = importlib.import_module(f"bench_{name}").run(args.quick)
             print(f"{name}: {time.perf_counter() - t1:.1f} s", flush=True)

@@ -17,6 +17,7 @@ response  the response to a localised load (Secs. 4, 5.1)
 nfold     the n-fold linear theory of the appendix
 icosa     the 3D icosahedral star (Sec. 5.3)
 icosa_response  the 3D star's response to a localised load (beyond the paper)
+nonlinear the full nonlinear response to a strong load (beyond the paper)
 
 Results with more than one part are frozen dataclasses with named fields
 (those that were tuples or arrays still unpack or act as arrays).  The
@@ -46,6 +47,8 @@ from .response import (AsymptoticResponse, CostHint, Extent, GaussianLoad,
 from .icosa_response import (GaussianLoad3D, IcosaLargeDepth, IcosaResponse,
                              IcosaResponseSolver, icosa_large_depth,
                              icosa_response)
+from .nonlinear import (NonlinearProgress, NonlinearResponse,
+                        NonlinearSolveError, nonlinear_response)
 from .slab import SlabProfile, slab
 from .phase import PhasePortrait, phase_portrait
 
@@ -78,6 +81,9 @@ __all__ = [
     "ResponseSolver",
     "SlowBranches", "asymptotic_response", "flamant", "response",
     "slow_branches",
+    # nonlinear
+    "NonlinearProgress", "NonlinearResponse", "NonlinearSolveError",
+    "nonlinear_response",
     # slab
     "SlabProfile", "slab",
     # phase

@@ -238,11 +238,11 @@ def nonlinear_response(star, p, load, x, z, *, depth=None, rtol=1e-6,
                 f"load amplitude a_{n} = {float(an)!r} makes the entering density "
                 f"P*_{n} + a_{n} negative: a_{n} must be >= -P*_{n} = "
                 f"{-float(fp.P[n])!r}")
-    x = real_array("x", np.atleast_1d(x), ndim=1)
-    z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
+    x = real_array("x", x, ndim=1, at_least_1d=True)
+    z = real_array("z", z, ndim=1, at_least_1d=True, low=0.0)
     if not semi and z.max() > depth:
         raise ValueError(f"z must lie in [0, depth = {depth!r}]; got "
-                         f"max(z) = {z.max()!r}")
+                         f"max(z) = {float(z.max())!r}")
     w = load.width
     amax = float(np.max(np.abs(a)))
     Pmax = float(np.max(fp.P)) + amax

@@ -71,7 +71,6 @@ ALIASES = {
 
 MAX_SECONDS = 20.0        # one call
 MAX_BYTES = 6 * 2**30     # address space while fuzzing (a runaway allocation fails)
-CALLS_PER_FUNCTION = 48
 
 
 def _fp():
@@ -99,6 +98,7 @@ class Case:
     args: dict
     pools: dict
     allow_inf: bool = False
+    calls: int = 48
 
 
 def _cases():
@@ -161,6 +161,13 @@ def _cases():
               "tol": 1e-10, "fusion": True},
              {"star": STARS[:2] + STARS[4:], "top": SCALARS, "bottom": SCALARS,
               "depth": SCALARS, "tol": SCALARS, "fusion": SCALARS}),
+        Case("nonlinear_response", dfcn.nonlinear_response,
+             {"star": "horizontal", "p": 3.0,
+              "load": dfcn.GaussianLoad({0: 0.1, 1: 0.1}, 0.63),
+              "x": [0.0, 1.0], "z": [0.5], "depth": 1.0, "rtol": 1e-2},
+             {"star": STARS, "p": SCALARS, "load": LOADS + [
+                 dfcn.GaussianLoad({0: -5.0}, 0.63)], "x": ARRAYS,
+              "z": ARRAYS, "depth": SCALARS, "rtol": SCALARS}, calls=16),
         Case("phase_portrait", dfcn.phase_portrait,
              {"p1_max": 4.0, "p3_max": 4.0, "depth": 2.0, "n_fixed": 50,
               "n_region": 40},
@@ -309,7 +316,7 @@ def _judge(case, slot, args):
 def _plan(case, rng):
     calls = [(slot, v) for slot, pool in case.pools.items() for v in pool]
     rng.shuffle(calls)
-    return calls[:CALLS_PER_FUNCTION]
+    return calls[:case.calls]
 
 
 @pytest.fixture(scope="module")
