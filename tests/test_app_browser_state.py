@@ -14,6 +14,7 @@
 """
 
 import math
+import os
 import pathlib
 import re
 import time
@@ -32,14 +33,43 @@ VIEW_INDEX = {v: i for i, v in enumerate(VIEWS)}
 HVCONTOUR = next(k for k in FIGURE_PRESETS if "hvcontour" in k)
 
 
+#: A test-only ``sitecustomize`` for the served app and its solver processes:
+#: every slab on a star other than the horizontal one (a numerical solve)
+#: sleeps, so that "a slow solve" is slow whatever the solver's speed.
+SLOW_NUMERICAL_SLABS = """
+import time
+import dfcn, dfcn.slab
+import sys
+_slab = dfcn.slab
+
+def _slow_unless_horizontal(star, *args, **kwargs):
+    s = star if isinstance(star, dfcn.Star) else dfcn.Star(star)
+    if s != dfcn.Star("horizontal"):
+        time.sleep(600)
+    return _slab(star, *args, **kwargs)
+
+sys.modules["dfcn.slab"].slab = dfcn.slab = _slow_unless_horizontal
+"""
+
+
 @pytest.fixture(scope="module")
-def server():
+def server(tmp_path_factory):
+    site = tmp_path_factory.mktemp("site")
+    (site / "sitecustomize.py").write_text(SLOW_NUMERICAL_SLABS)
+    saved = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = str(site) + os.pathsep + (saved or "")
     # Bokeh destroys a session some time after its tab closed (defaults:
     # 15 s unused, checked every 17 s); here within about a second.
-    with serve(extra=("--unused-session-lifetime", "500",
-                      "--check-unused-sessions", "500")) as (url, proc):
-        yield url, proc
-        log = proc.log_path.read_text(errors="replace")
+    try:
+        with serve(extra=("--unused-session-lifetime", "500",
+                          "--check-unused-sessions", "500")) as (url, proc):
+            yield url, proc
+            log = proc.log_path.read_text(errors="replace")
+    finally:
+        if saved is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = saved
     assert "Traceback" not in log and "AttributeError" not in log, log[-4000:]
 
 
@@ -216,8 +246,7 @@ def test_bad_url_values_are_reported_and_dropped(server, browser):
 
 def test_slow_solve_has_cancel_and_stops_with_its_tab(server, browser):
     url, proc = server
-    pg, errors = open_app(browser, url + "?view=slab&orientation=vertical"
-                          "&bc0=1000000")
+    pg, errors = open_app(browser, url + "?view=slab&orientation=vertical")
     try:
         pg.get_by_text(re.compile("Solving")).wait_for(timeout=30_000)
         cancel = pg.get_by_role("button", name="Cancel the solve")
