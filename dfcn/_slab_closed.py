@@ -4,10 +4,117 @@ With ``P0 = P1`` entering at the top and ``P3 = P4`` at the bottom of the
 horizontal star, ``G = P1 + P3`` is constant and
 ``dP1/dz = k (1 - P1 P3) = -dP3/dz``, ``k = 2 G / ((1 + G) sqrt 3)``
 (Eq. hp13); its solutions are the tanh, coth and tan forms of Eq. solns and
-their limits.  The linear theory (no fusion) of Sec. 3 is here too.  How
-the depth equation is solved without overflow or cancellation and how the
-profiles are evaluated is described in docs/slab.md; the accuracy contract
-is in :func:`dfcn.slab.slab`.
+their limits.  The linear theory (no fusion) of Sec. 3 is here too.
+
+Closed form (horizontal star, ``P0 = P1`` at the top, ``P3 = P4`` at the
+bottom)
+-------------------------------------------------------------------------
+``G = P1 + P3`` is constant and ``dP1/dz = k (1 - P1 P3) = -dP3/dz`` with
+``k = 2 G / ((1 + G) sqrt 3)`` (Eq. hp13).  With ``a = P1(0)``,
+``b = P3(d)``, ``B = a b``, ``M = max(a, b)``, ``m = min(a, b)`` and the roots
+``s >= 1/s`` of ``P^2 - G P + 1`` (``G = s + 1/s``, ``gamma = (s - 1/s)/2``),
+the solutions of Eq. solns are selected by
+
+* ``B > 1``: tanh branch (type I), ``s`` in ``(M, inf)``;
+* ``B < 1``, ``M > 1``: coth branch (type II), ``s`` in ``[max(1, s0), M)``
+  with ``s0 + 1/s0 = a + b``; when ``a + b < 2`` and ``d`` is below
+  ``tau2 = (1/(M - 1) - 1/(1 - m)) / k(2)``, ``k(2) = 4/(3 sqrt 3)``, the
+  tan branch (``G < 2``) instead, and the rational ``G = 2`` solution at
+  ``d = tau2``;
+* ``M <= 1``, ``B < 1``: tan branch (type III), ``G`` in ``(a + b, 2)``,
+  ``G -> 2`` like ``2 - (pi/(k(2) d))^2`` (or with ``pi/2`` when ``M = 1``);
+* ``B = 1``: the uniform fixed point ``(a, 1/a)`` at every depth.
+
+``kind`` is the paper's classification of the boundary data (I: ``B >= 1``,
+II: ``B < 1 < M``, III: ``B < 1``, ``M <= 1``); ``branch`` says which
+expression of Eq. solns (or which limit) the profile is.
+
+The depth equation ``2 k gamma d = ln[(a - 1/s)(b - 1/s)/((a - s)(b - s))]``
+is solved by bracketed root finding in a variable that keeps every factor a
+sum of terms of one sign: ``eta = ln|s - M|`` for tanh and deep coth (so
+``s - M ~ exp(-2 k gamma d)`` may underflow without loss), ``ln(s - 1)`` with
+the atanh form ``ln ratio = log1p(2 gamma Y/(X - gamma Y))`` near ``G = 2``
+in the coth branch, and ``G = 2 cos(theta)`` / ``G = 2 sin(phi)`` with
+``k g d = atan2(g Y, X)`` (``X = u0 u1 + g^2``, ``Y = G - a - b``,
+``u0 = a - G/2``, ``u1 = G/2 - b``) in the tan branch.  ``a b - 1``,
+``a - 1``, ``2 - a - b`` and ``M - m`` are rounded once from their exact
+values (one IEEE subtraction; ``math.fsum``; Dekker's exact product), so
+``B = 1 +- 1e-9`` and ``G = 2 +- 1e-9`` lose nothing.  The brackets start
+from the deep-slab asymptotes (``eta`` from ``s = M``; ``theta`` from
+``k2 d theta + atan(theta/(1 - M)) + atan(theta/(1 - m)) = pi``), which
+for deep slabs are the roots to a few digits or to rounding: a secant step
+brackets the root and Brent's method needs 2-8 evaluations.  For tiny data,
+``(a + b)/(1 - 2 d/sqrt 3) < 1e-150``, ``G`` is the linear theory's (the
+fusion terms are ``~G^2``).
+
+The profile is evaluated from the Riccati initial-value solution anchored at
+the boundary from which the flow contracts,
+``P(t) = [c + r R] / [1 + R]``, ``r = 1/s``,
+``R = (s - c) expm1(2 k gamma t) / (2 gamma)`` formed as
+``exp(ln(s - c) + 2 k gamma t - ln(2 gamma)) (1 - exp(-2 k gamma t))`` with
+the exponent clipped to ``[-700, 700]`` (so ``s - c`` may underflow; the
+clipping changes ``P`` by a relative ``< 1e-100``): ``P1`` from the top
+and ``P3`` from the bottom (tanh; the smaller of the two is kept, the
+larger is ``G`` minus it), ``P3`` from the bottom and ``P1 = G - P3``
+(coth); in the tan branch
+``P1 = sin(theta1) / cos(theta1 - beta) = T / (g + T G/2)``,
+``T = tan(theta1)``, ``theta1 = theta1(0) + k g z``, ``sin beta = G/2``,
+``cos beta = g``, up to ``theta1 = beta`` (``P1 = G/2``, ``z = C``) and the
+mirror formula for ``P3`` beyond.  All terms
+are positive, so densities from ``1e-8`` to ``1e8`` come out to a relative
+accuracy of about ``1e-14`` (tests: ``<= 1e-12`` against 30+ digit mpmath),
+except where the float ``z`` or ``d`` itself is ill-conditioned (a
+transition of width ``1/(2 k gamma)`` placed at ``z ~ d/2``).  The
+distances from both faces, ``z`` and ``d - z``, are formed once from the
+given ``z`` (a density ``~ k z`` next to its face evaluated at
+``d - (d - z)`` had the relative error ``ulp(d)/z``: 0.8 at ``a = 0``,
+``b = 1e-8``, ``d = 1e4``, ``z = 1e-12``).
+
+``error_estimate`` is the a priori rounding bound ``32 eps (1 + phase)``
+(``phase = 2 k gamma d`` or ``k g d``), raised, at the very depths returned,
+to four times the a posteriori defect of the exact Mobius flow map of
+Eq. hp13 between neighbouring depths (P1 forwards, P3 backwards), which is a
+lower bound of the true error independent of how ``P`` was evaluated; it is
+0 for correct profiles, and reported 0.45 for the old ``d - (d - z)``
+evaluation whose true error was 0.82.  It costs as much as the profile, so
+it is computed on first access (as are the stresses); ``physical`` needs it
+only when some density is negative (non-negative densities are physical
+whatever the estimate), and then computes it at once.
+
+Speed: a closed-form profile at 201 depths costs ~25 small-array NumPy
+operations (~1 us each: ~20 us even as one bare sequence of NumPy calls),
+the root finding in plain floats (a statement-for-statement port of
+:func:`scipy.optimize.brentq`'s loop: the same roots, without its ~1 us per
+evaluation of call overhead; 2-11 evaluations of ~1 us), and the input
+checks: 50-65 us in all (was 95-110 us with the eager estimate and
+stresses).
+
+Limits of positive data: ``a = b = 0`` has the zero solution for
+``d <= sqrt(3)/2`` and, beyond it, the limit of ``a, b -> 0+``, a
+self-sustained network with ``G > 0`` (``P = 0`` also solves the equations
+there; it is the ``d < sqrt 3/2`` continuation).  Densities are capped at
+``1e100`` so that no product can overflow.
+
+Paper vs computation
+--------------------
+The paper's Sec. 3 states the linear theory's ``P3(d) < 0`` for
+``d > sqrt(3)/2`` when ``P1(0), P3(0)`` are given.  With the slab's own
+boundary data (``P1(0) = a``, ``P3(d) = b``) the linear theory gives
+``G = (a + b) / (1 - 2 d / sqrt 3)``, negative for ``d > sqrt(3)/2``: then
+both outgoing densities ``P3(0) = G - a`` and ``P1(d) = G - b`` are negative,
+and at ``d = sqrt(3)/2`` there is no solution at all (resonance).
+
+The paper says of type II (e.g. ``P3(d) = 0``) that, followed up from the
+bottom, the densities approach their fixed-point values "like 1/z".  The
+closed form gives an exponential approach, ``1/s - P3 ~ exp(-2 k gamma
+(d - z))``: for ``P1(0) = 3``, ``P3(d) = 0``, ``d = 20`` the logarithmic
+decrement per unit depth is 2.3686 = ``2 k gamma`` (``G = 10/3``).  The
+``1/z`` law belongs to ``G = 2``, i.e. to type III (and type II with
+``P1(0) -> 1``).
+
+``C`` (the centre of the tanh / coth / tan form) behaves like ``1/gamma``
+near ``G = 2`` and is ill-conditioned there (relative error up to
+``eps G^2/|G^2 - 4|``); the profile itself is not.
 """
 
 from __future__ import annotations
@@ -54,6 +161,27 @@ class _Linear:
         np.multiply(c, self.d - z, out=P13[1])
         P13[1] += self.b
         return _assemble(P13, P13[0] + P13[1])
+
+    def estimate(self, z, P):
+        """Rounding bound of the densities ``P`` at ``z``, and of their
+        ``sigma_zz = 3 (P1 + P3) / 2`` relative to its exact ``3 G / 2``
+        (which cancels for deep slabs: ``G ~ -(a + b) sqrt(3) / (2 d)``).
+
+        ``P1 = a + c z`` with ``c = 2 G / sqrt 3`` rounded to a few ulps
+        (``G`` from the accurate resonance gap): ``|dP1| <= 8 eps (|a| +
+        |c| z)``, ``P3`` likewise from the bottom, ``P2 = P1 + P3``.
+        """
+        c = abs(2.0 * self.G / _SQRT3)
+        z = np.asarray(z, dtype=float)
+        e1 = 8.0 * _EPS * (abs(self.a) + c * z)
+        e3 = 8.0 * _EPS * (abs(self.b) + c * (self.d - z))
+        e2 = e1 + e3 + _EPS * np.abs(P[2])
+        floor = 1e-12 * float(np.max(np.abs(P))) + 1e-300
+        rel = max(float(np.max(e / np.maximum(np.abs(P[n]), floor)))
+                  for n, e in ((1, e1), (2, e2), (3, e3)))
+        if self.G != 0.0:
+            rel = max(rel, float(np.max(e1 + e3)) / abs(self.G))
+        return max(rel, 8.0 * _EPS)
 
 
 def _resonance_gap(d):
