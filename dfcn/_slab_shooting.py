@@ -65,7 +65,7 @@ __all__ = ["Reduced", "Spec", "solve_shooting", "fixed_spectrum", "SlabConvergen
 _NS = _dop.N_STAGES
 _A = np.array(_dop.A[:_NS, :_NS])
 _B = np.array(_dop.B)
-_GROWTH = 2.0           # ln of the largest growth over one segment
+_GROWTH = 1.0           # ln of the largest growth over one segment
 _MAX_SEGMENTS = 40000
 _PROBE_DEPTH = 16.0     # first (full-interval) solve of a deeper slab
 _TAIL = math.log(1e18)  # neglected modes of a split solve: < 1e-18
@@ -343,7 +343,7 @@ class _Problem:
         return y
 
 
-def _newton(prob, nsteps, *, maxiter=40, xtol=1e-12):
+def _newton(prob, nsteps, *, maxiter=40, xtol=1e-12, min_step=1e-4):
     """Damped Newton; returns the number of iterations or raises."""
     x = prob.pack()
     res, A = prob.residual_jacobian(nsteps)
@@ -370,7 +370,7 @@ def _newton(prob, nsteps, *, maxiter=40, xtol=1e-12):
                 prob.unpack(x)
                 return it + 1
             step *= 0.5
-            if step < 1e-4:
+            if step < min_step:
                 prob.unpack(x)
                 raise SlabConvergenceError(
                     f"Newton stalled at residual {norm:.3g}")
@@ -426,7 +426,9 @@ def _remesh(prob, k, nsteps):
     order = np.argsort(zs)
     zs, rr = zs[order], np.concatenate([rates, rm])[order]
     new = _mesh(p.z[-1], zs, rr)
-    if new.size == p.z.size and np.allclose(new, p.z, rtol=0.05):
+    # keep the old nodes unless a segment is too long or most are too short
+    need = _GROWTH / np.maximum(np.maximum(rates[:-1], rates[1:]), rm)
+    if np.all(np.diff(p.z) <= 1.5 * need) and new.size >= 0.6 * p.z.size:
         return False
     p.s = prob.evaluate(k, new, nsteps)
     p.z = new
@@ -473,16 +475,16 @@ def _set_lambda(prob, spec, lam):
     prob.pieces[-1].end = end
 
 
-def _converge(prob, nsteps):
+def _converge(prob, nsteps, **newton):
     """Newton, re-mesh, Newton until the mesh settles."""
-    _newton(prob, nsteps)
+    _newton(prob, nsteps, **newton)
     for _ in range(6):
         changed = False
         for k in range(len(prob.pieces)):
             changed |= _remesh(prob, k, nsteps)
         if not changed:
             return
-        _newton(prob, nsteps)
+        _newton(prob, nsteps, **newton)
 
 
 def _homotopy(prob, spec, nsteps):
@@ -495,7 +497,7 @@ def _homotopy(prob, spec, nsteps):
         nxt = min(1.0, lam + step)
         _set_lambda(prob, spec, nxt)
         try:
-            _converge(prob, nsteps)
+            _converge(prob, nsteps, maxiter=12, min_step=1.0 / 64)
         except SlabConvergenceError:
             for p, (z, s) in zip(prob.pieces, good):
                 p.z, p.s = z.copy(), s.copy()
