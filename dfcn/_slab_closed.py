@@ -588,7 +588,28 @@ class _Closed:
         defect was 1/2 to 1 of the true error).
         """
         prior = self.error_estimate
+        if prior > 1e-6:
+            prior = min(prior, self._pointwise(z, P))
         return max(prior, 4.0 * self._flow_defect(z, P, floor=0.25 * prior))
+
+    def _pointwise(self, z, P):
+        """The phase bound at the returned depths only (used where the
+        uniform one, ``32 eps (1 + phase)``, says nothing).  The phase
+        error ``eps x`` at a depth moves the smaller of ``P1, P3`` by at
+        most ``eps (z + d) |P'|`` (``P' = k (1 - P1 P3)``, Eq. hp13; this
+        also covers the shift of the transition by the rounding of ``G``),
+        except where it is an entering density at its own face (exact); the
+        larger is ``G`` minus the smaller."""
+        G, d = self.G, self.D.d
+        P1, P3 = P[1], P[3]
+        with np.errstate(all="ignore"):
+            shift = (z + d) * (_k(G) * np.abs(1.0 - P1 * P3))
+            exact = np.where(P1 <= P3, z == 0.0, z == d)
+            rel = np.where(exact, 0.0, shift) / np.minimum(P1, P3)
+            if not np.all(np.isfinite(rel)):
+                return self.error_estimate
+            worst = float(np.max(rel, initial=0.0))
+        return float(32.0 * _EPS * (1.0 + worst))
 
     def _flow_defect(self, z, P, *, floor=0.0):
         """Largest relative inconsistency of ``P`` with the exact flow map.

@@ -683,7 +683,11 @@ def solve_shooting(sys, spec, length, tol):
             break
         nsteps *= 2
     rounding = _rounding(prob, 2 * nsteps)
-    err = trunc + rounding + 100 * EPS
+    # A float depth z (and the layer coordinate formed from it) is known to
+    # eps z: the profile's own sensitivity to it, eps d |y'| / |y|.
+    f = sys.rhs(fine)
+    cond = 4.0 * EPS * length * float(np.max(np.abs(f) / scale))
+    err = trunc + rounding + cond + 100 * EPS
     if err > tol:
         raise SlabConvergenceError(
             f"error estimate {err:.3g} above tol = {tol:g} (truncation "
