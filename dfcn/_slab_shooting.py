@@ -257,6 +257,18 @@ class _Problem:
         if self.split:
             self.uv = x[i:i + 2].copy()
 
+    def data_entries(self):
+        """Positions in the unknowns of the entering densities at a face."""
+        out, c0 = [], 0
+        for p in self.pieces:
+            N = p.s.shape[1]
+            if p.start[0] == "data":
+                out.append(c0 + p.start[1])
+            if p.end[0] == "data":
+                out.append(c0 + (p.z.size - 1) * N + p.end[1])
+            c0 += p.s.size
+        return np.concatenate(out) if out else np.zeros(0, dtype=int)
+
     def size(self):
         return sum(p.s.size for p in self.pieces) + (2 if self.split else 0)
 
@@ -654,6 +666,13 @@ def solve_shooting(sys, spec, length, tol):
         prob = _stretch(sys, spec, prob, cur, nxt, nsteps)
         _converge(prob, nsteps)
         cur = nxt
+    if not np.any(spec.top_val) and (spec.mirror is not None
+                                     or not np.any(spec.bot_val)):
+        if max(float(np.max(np.abs(p.s))) for p in prob.pieces) < 1e-6:
+            for p in prob.pieces:               # no chains enter: P = 0
+                p.s = np.zeros_like(p.s)
+            return Solution(sys, length, prob, nsteps, 0.0, None, (0.0, 0.0),
+                            0.0)
     # Step doubling: the estimate of the n-step solve, the 2n-step returned.
     widths = (0.0, 0.0)
     uv = prob.uv if prob.split else None
@@ -677,7 +696,7 @@ def solve_shooting(sys, spec, length, tol):
             p.z, p.s = zz, ss
         if saved_uv is not None:
             prob.uv = saved_uv
-        scale = np.maximum(np.abs(fine), 1e-12 * np.max(np.abs(fine)))
+        scale = np.maximum(np.abs(fine), _floor(sys) * np.max(np.abs(fine)))
         trunc = float(np.max(np.abs(fine - rough) / scale))
         if trunc <= 0.5 * tol or nsteps >= 64:
             break
@@ -685,8 +704,11 @@ def solve_shooting(sys, spec, length, tol):
     rounding = _rounding(prob, 2 * nsteps)
     # A float depth z (and the layer coordinate formed from it) is known to
     # eps z: the profile's own sensitivity to it, eps d |y'| / |y|.
-    f = sys.rhs(fine)
-    cond = 4.0 * EPS * length * float(np.max(np.abs(f) / scale))
+    dlog = np.abs(sys.rhs(fine)) / scale
+    dlog[np.ix_(zq == 0.0, spec.top_idx)] = 0.0    # exact entering data
+    if spec.mirror is None:
+        dlog[np.ix_(zq == length, spec.bot_idx)] = 0.0
+    cond = 4.0 * EPS * length * float(np.max(dlog))
     err = trunc + rounding + cond + 100 * EPS
     if err > tol:
         raise SlabConvergenceError(
@@ -708,15 +730,22 @@ def _rounding(prob, nsteps):
     _, A = prob.residual_jacobian(nsteps)
     rng = np.random.default_rng(0)
     big = np.max(np.abs(x))
-    dr = 8.0 * EPS * (np.abs(x) + 1e-3 * big) * rng.choice((-1.0, 1.0),
+    dr = 8.0 * EPS * (np.abs(x) + 1e-12 * big) * rng.choice((-1.0, 1.0),
                                                               x.size)
     with np.errstate(all="ignore"):
         dx = spla.spsolve(A, dr)
-    rel = np.abs(dx) / np.maximum(np.abs(x), 1e-12 * big)
+    rel = np.abs(dx) / np.maximum(np.abs(x), _floor(prob.sys) * big)
+    rel[prob.data_entries()] = 0.0      # returned exactly
     if prob.split:
         rel = rel[:-2]                  # the states, not (u, v)
     out = 2.0 * float(np.max(rel))
     return out if math.isfinite(out) else math.inf
+
+
+def _floor(sys):
+    """Densities below this fraction of the largest count absolutely: with
+    fusion they are positive; without, they change sign."""
+    return 1e-12 if sys.fusion else 1e-4
 
 
 def _check_points(sol):

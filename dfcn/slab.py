@@ -26,8 +26,9 @@ Methods
 Accuracy contract
 -----------------
 ``error_estimate`` bounds the largest error of ``P`` relative to
-``max(|P_n(z)|, 1e-12 max |P|)`` (and, for the linear theory, that of
-``sigma_zz`` relative to itself).  Closed forms: the rounding bound
+``max(|P_n(z)|, 1e-12 max |P|)`` (``1e-4`` for the linear theory, whose
+densities change sign; for its closed form also the error of ``sigma_zz``
+relative to itself).  Closed forms: the rounding bound
 (tested against 30-60 digit mpmath).  Shooting: the difference between the
 solves with ``n`` and ``2 n`` Runge-Kutta steps per segment (8th order:
 about 256 times the returned profile's error), required to be ``<= tol``.
@@ -557,6 +558,13 @@ def _numerical(base, zz):
     try:
         sol = solve_shooting(sys, spec, length, tol)
     except SlabConvergenceError as exc:
+        if not fusion:
+            raise ValueError(
+                f"depth = {d!r}: the linear slab problem (fusion=False) with "
+                "these data has no accurate solution at this depth: it is "
+                "singular or nearly so (a resonance of the linear theory, "
+                "d = sqrt(3)/2 for the horizontal star) or too deep for the "
+                f"numerical solver ({exc})") from None
         data = f"top={top}, bottom={bottom}, depth={d:g}, fusion={fusion}"
         raise SlabConvergenceError(
             f"numerical slab did not converge on the {star.name} star "
@@ -573,6 +581,8 @@ def _numerical(base, zz):
     grid = grid[(grid >= 0.0) & (grid <= d)]
     thin = sol.thin is not None
     message = ""
+    if sol.error == 0.0:
+        message = "no chains enter: P = 0"
     if thin:
         message = "thin slab: two-term expansion about the entering data"
     interior = None if thin else _Deferred(

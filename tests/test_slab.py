@@ -1,4 +1,4 @@
-"""Slab profiles (Sec. 3, Figs. soln, solnv): closed forms and collocation."""
+"""Slab profiles (Sec. 3, Figs. soln, solnv): closed forms and shooting."""
 
 import math
 from fractions import Fraction
@@ -9,13 +9,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import dfcn
-from dfcn.slab import _K2, SlabProfile, slab
+from dfcn.slab import SlabConvergenceError, SlabProfile, slab
 from dfcn.star import Star, boltzmann
 
 from _mpslab import depth_for, reference
 
 EPS = np.finfo(float).eps
 SQ3 = math.sqrt(3.0)
+_K2 = 4.0 / (3.0 * SQ3)             # k of Eq. hp13 at G = 2
 
 
 def _closed(prof):
@@ -284,13 +285,14 @@ def test_error_estimate_catches_a_misevaluated_profile():
         assert cl.estimate(z, bad) >= err          # ... and is reported
         # The right one shows no defect: its estimate is the a priori one.
         assert good.error_estimate == cl.error_estimate < 1e-11
+        assert good.error_estimate == cl.estimate(good.z, good.P)
 
 
 def test_data_differences_correctly_rounded():
     """``a b - 1`` (Dekker product + fsum), ``2 - a - b`` (fsum) and the
     single subtractions equal the exactly rounded rational values, also for
     ``b`` within 1e-12 of ``1/a`` and for ``a, b`` from 1e-300 to 1e100."""
-    from dfcn.slab import _Data
+    from dfcn._slab_closed import _Data
     rng = np.random.default_rng(5)
     a = 10.0 ** rng.uniform(-300, 100, 3000)
     b = np.where(rng.random(3000) < 0.5, 10.0 ** rng.uniform(-300, 100, 3000),
@@ -351,7 +353,7 @@ def test_linear_theory():
     # Even a huge P3 entering from below cannot keep P3(0) positive.
     q = slab("horizontal", 0.0, 1e6, 0.9, fusion=False)
     assert q.P[3, 0] < 0
-    with pytest.raises(ValueError, match="depth"):
+    with pytest.raises(ValueError, match=r"depth .*resonance"):
         slab("horizontal", 1.0, 1.0, SQ3 / 2, fusion=False)
     # The numerical BVP without fusion agrees.
     r = slab("horizontal", {0: 2.0, 1: 2.0}, {3: 1.0, 4: 1.0}, 0.5,
@@ -368,7 +370,7 @@ SOLNV_BOT = {3: 4.0, 2: 2.5, 4: 2.5}
 
 
 def _check_bvp(p):
-    assert p.converged and p.method == "collocation"
+    assert p.converged and p.method == "shooting"
     assert p.error_estimate < 1e-6
     st = p.star
     for n in st.top:
@@ -542,7 +544,9 @@ def test_bvp_small_and_zero_data_follow_positive_branch():
     """The homotopy from P = 1 finds the positive solution for small data
     (continuation in depth from small data can land on a negative one)."""
     for a in (1e-6, 1e-3, 0.1):
-        p = slab("horizontal", a, a, 5.0, method="bvp")
+        # (the estimate's conditioning part is pessimistic for the 1e-6
+        # densities next to the faces: ~5e-9 against a true 5e-15)
+        p = slab("horizontal", a, a, 5.0, method="bvp", tol=1e-8)
         ref = slab("horizontal", a, a, 5.0, z=p.z)
         assert p.converged and p.physical
         assert np.max(np.abs(p.P - ref.P) / ref.P) <= max(p.error_estimate,
@@ -554,22 +558,14 @@ def test_bvp_small_and_zero_data_follow_positive_branch():
     assert np.max(np.abs(s.P - ref.P)) <= 1e-9 * ref.G
 
 
-def test_bvp_failure_is_flagged(monkeypatch):
-    import sys
-    mod = sys.modules["dfcn.slab"]       # dfcn.slab is the function
-    real = mod.solve_bvp
-
-    def failing(*args, **kw):
-        res = real(*args, **kw)
-        if kw.get("tol", 1.0) < 1e-9:
-            res.status, res.message = 1, "The maximum number of mesh nodes"
-        return res
-
-    monkeypatch.setattr(mod, "solve_bvp", failing)
-    p = slab("vertical", SOLNV_TOP, SOLNV_BOT, 4.0)
-    assert not p.converged and p.error_estimate == math.inf
-    assert "did not converge" in p.message
-    assert np.all(np.isfinite(p.P))
+def test_bvp_failure_is_raised(monkeypatch):
+    """A numerical slab that cannot be solved within its budget raises, with
+    the data and what was reached in the message; no profile is returned."""
+    import dfcn._slab_shooting as engine
+    monkeypatch.setattr(engine, "_MAX_SEGMENTS", 3)
+    with pytest.raises(SlabConvergenceError,
+                       match=r"vertical star .*depth=4.*more than 3 shooting"):
+        slab("vertical", SOLNV_TOP, SOLNV_BOT, 4.0)
 
 
 # ---------------------------------------------------------------- regressions
@@ -586,19 +582,19 @@ def test_physical_ignores_rounding_of_zero_densities():
     assert not bad.physical and bad.P.min() < -0.1
 
 
-def test_linear_theory_keeps_the_non_convergence_message():
-    """Regression: the 'linear theory ... unphysical' note overwrote the
-    'collocation did not converge' message."""
-    p = slab("horizontal", {0: 1.0, 1: 2.0}, 0.0, math.sqrt(3) / 2,
-             fusion=False)
-    assert not p.converged and p.error_estimate == math.inf
-    assert "did not converge" in p.message
+def test_linear_theory_at_its_resonance_is_refused():
+    """The linear slab problem (fusion=False) has no solution at d =
+    sqrt(3)/2 for the horizontal star: refused naming the depth, for
+    symmetric and asymmetric data alike."""
+    for top in (1.0, {0: 1.0, 1: 2.0}):
+        with pytest.raises(ValueError, match=r"depth .*resonance"):
+            slab("horizontal", top, 0.0, math.sqrt(3) / 2, fusion=False)
 
 
 @pytest.mark.parametrize("star, top, bottom, d", [
     ("horizontal", 3.0, 0.5, 4.0),              # closed form (tanh)
     ("horizontal", 0.5, 0.25, 10.0),            # closed form (tan)
-    ("horizontal", {0: 2.0, 1: 1.0}, 0.5, 2.0),  # collocation
+    ("horizontal", {0: 2.0, 1: 1.0}, 0.5, 2.0),  # shooting
     ("vertical", 4.0, 4.0, 3.0),                # collocation
     (-0.3, 1.5, 0.5, 2.0),                      # a general star
 ])
@@ -673,7 +669,7 @@ def test_deferred_fields_are_the_eager_values():
         prof.error_estimate = 0.0
     # Other methods set them eagerly; the field still reads the same.
     lin = slab("horizontal", 1.0, 1.0, 2.0, fusion=False)
-    assert lin.error_estimate == 8 * EPS and not lin.physical
+    assert lin.error_estimate < 1e-11 and not lin.physical
 
 
 def test_physical_uses_the_estimate_only_for_negative_densities():
@@ -714,8 +710,9 @@ def test_brent_is_scipy_brentq():
     """The plain-float Brent loop returns scipy's brentq roots bit for bit
     (on the depth equations it is used for, and a few test functions)."""
     from scipy.optimize import brentq
-    from dfcn.slab import (_BRENT, _BRENT_ANGLE, _Data, _F_log, _F_tan,
-                           _brent, _tan_phi, _tanh_pieces)
+    from dfcn._floats import brent as _brent
+    from dfcn._slab_closed import (_BRENT, _BRENT_ANGLE, _Data, _F_log,
+                                   _F_tan, _tan_phi, _tanh_pieces)
     fs = [(lambda x: x * x - 2.0, 0.0, 2.0, _BRENT),
           (math.cos, 0.0, 3.0, _BRENT),
           (lambda x: math.exp(x) - 1e-3 * x - 5.0, -10.0, 10.0, _BRENT),
