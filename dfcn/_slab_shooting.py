@@ -41,7 +41,12 @@ segment; ``error`` is the largest componentwise difference (relative to
 ``max(|P_n(z)|, 1e-12 max|P|)``) from the solve with ``n`` steps on the same
 nodes, evaluated at the returned depths, plus ``100 eps``.  For an 8th
 order formula this is about ``2^8`` times the error of the returned
-profile; ``n`` is doubled until it is ``<= tol``.  Thin slabs
+profile; ``n`` is doubled until it is ``<= tol``.  Added to it: the
+rounding error amplified by the discrete problem's conditioning (one
+solve of the Newton system with random ``8 eps |x|`` residuals), and the
+sensitivity ``4 eps d |y'| / |y|`` to the rounding of the float depth
+itself, which no solver removes (in the layers of a slab of depth 1e4 it
+can exceed ``tol = 1e-10``; only the first two are held to ``tol``).  Thin slabs
 (``d r < 1e-8``) use the two-term expansion about the entering data,
 whose error is bounded by ``(d r)^2``.
 """
@@ -710,7 +715,7 @@ def solve_shooting(sys, spec, length, tol):
         dlog[np.ix_(zq == length, spec.bot_idx)] = 0.0
     cond = 4.0 * EPS * length * float(np.max(dlog))
     err = trunc + rounding + cond + 100 * EPS
-    if err > tol:
+    if trunc + rounding > tol:
         raise SlabConvergenceError(
             f"error estimate {err:.3g} above tol = {tol:g} (truncation "
             f"{trunc:.3g} with {2 * nsteps} steps per segment, rounding "

@@ -523,20 +523,22 @@ class _Shot:
 
     def __call__(self, z, nsteps=None):
         z = np.asarray(z, dtype=float)
-        sys = self.sol.sys
-        if self.half is None:
-            P = sys.full(self.sol.states(z, nsteps)).T
-        else:
-            lower = z > self.half
-            P = sys.full(self.sol.states(np.where(lower, self.depth - z, z),
-                                         nsteps)).T
-            P = np.where(lower, P[self.perm], P)
-        P = np.ascontiguousarray(P)
+        sol = self.sol
+        sys = sol.sys
+        lower = None if self.half is None else z > self.half
+        zr = z if lower is None else np.where(lower, self.depth - z, z)
+        y = sol.states(zr, nsteps)
+        # the entering densities exactly at their faces (before the lateral
+        # ones are formed from them)
         for n, v in self.top.items():
-            P[n, z == 0.0] = v
-        for n, v in self.bottom.items():
-            P[n, z == self.depth] = v
-        return P
+            y[zr == 0.0, sys.pos[n]] = v
+        if lower is None:
+            for n, v in self.bottom.items():
+                y[zr == self.depth, sys.pos[n]] = v
+        P = sys.full(y).T
+        if lower is not None:
+            P = np.where(lower, P[self.perm], P)
+        return np.ascontiguousarray(P)
 
 
 def _numerical(base, zz):
