@@ -84,8 +84,11 @@ def _check_profile(p, residual=1e-6):
     def f(_, y):
         return boltzmann(full(y))[act] / st.vz[act]
 
+    # (a short stretch: the growing modes, rate ~ 6 max P, amplify the
+    # profile's own rounding along an initial-value integration)
+    stretch = min(0.25, 0.5 * d, 0.1 / np.max(p.P))
     for z0 in (0.0, 0.3 * d):
-        z1 = z0 + min(0.25, 0.5 * d)
+        z1 = z0 + stretch
         ivp = solve_ivp(f, (z0, z1), p(z0)[act, 0], method="DOP853",
                         rtol=1e-13, atol=1e-13)
         assert np.max(_rel(p(z1)[act, 0], ivp.y[:, -1])) < 1e-8
@@ -194,12 +197,13 @@ def test_thin_slabs(star, top, bottom, d):
         Ps[l] = (Ps[(l + 1) % 6] + Ps[(l - 1) % 6] + Ps[(l + 1) % 6]
                  * Ps[(l - 1) % 6]) / (1 + Ps[(l + 2) % 6] + Ps[(l - 2) % 6])
     R = boltzmann(Ps)
+    rel = max(1e-10, 1e3 * d * d)       # the expansion's O(d^2) remainder
     for n in st.bottom:         # P_n(0) = P_n(d) - d R_n / vz_n + O(d^2)
         want = p.bottom[n] - d * R[n] / st.vz[n]
-        assert p.P[n, 0] == pytest.approx(want, rel=1e-10, abs=1e-300)
+        assert p.P[n, 0] == pytest.approx(want, rel=rel, abs=1e-300)
     for n in st.top:
         want = p.top[n] + d * R[n] / st.vz[n]
-        assert p.P[n, -1] == pytest.approx(want, rel=1e-10, abs=1e-300)
+        assert p.P[n, -1] == pytest.approx(want, rel=rel, abs=1e-300)
 
 
 @pytest.mark.parametrize("star", ["vertical", -0.3, "horizontal"])
