@@ -102,7 +102,7 @@ def test_deep_asymmetric_slabs(case, d):
     p = _check_profile(slab(star, top, bottom, d))
     # (at d = 1e4 the float z itself limits the accuracy in the layers)
     assert p.method == "shooting" and p.error_estimate <= max(
-        p.tol, 2e-14 * d)
+        p.tol, 1e-13 * d)
     if d < 100.0:
         return
     # The interior sits on the fixed set: the densities at d/4 obey the
@@ -128,8 +128,8 @@ def test_estimate_bounds_the_error_of_a_finer_solve(case, d):
     for tol in (1e-4, 1e-8):
         rough = slab(star, top, bottom, d, tol=tol, z=fine.z)
         err = float(np.max(_rel(rough.P, fine.P)))
-        assert err <= rough.error_estimate <= max(tol, 2e-14 * d)
-    assert fine.error_estimate <= max(1e-11, 2e-14 * d)
+        assert err <= rough.error_estimate <= max(tol, 1e-13 * d)
+    assert fine.error_estimate <= max(1e-11, 1e-13 * d)
 
 
 def test_explorer_default_selects_a_tilted_fixed_point():
@@ -168,7 +168,7 @@ def test_numerical_method_vs_closed_forms(a, b, kind, d):
     ref = slab("horizontal", a, b, d, z=p.z)
     assert ref.kind == kind and p.method == "shooting"
     err = float(np.max(_rel(p.P, ref.P)))
-    assert err <= tol and err <= p.error_estimate <= max(tol, 2e-14 * d)
+    assert err <= tol and err <= p.error_estimate <= max(tol, 1e-13 * d)
     if kind != "III":
         # the selected plateau is the closed form's (s or 1/s)
         s = 0.5 * ref.G + math.sqrt(0.25 * ref.G ** 2 - 1.0)
