@@ -379,14 +379,14 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
         merged with points clustered (sinh / geometric spacing on the
         profile's own length ``1/(2 k gamma)``, or its power-law scale in the
         tan branch) at the boundary layers and the transition ``z = C``; for
-        the numerical solution the adaptive collocation mesh, which is
-        clustered where the profile varies.
+        the numerical solution the shooting nodes (clustered in the layers,
+        where the profile varies) with 201 uniform points.
     tol : float, keyword-only
-        Residual tolerance of the numerical solution (``[1e-11, 1e-3]``;
-        below ~1e-11 collocation in double precision runs out of nodes);
-        its true error is typically 10-100 times smaller, and
-        ``error_estimate`` reports it.  The closed forms are exact to
-        rounding and ignore it.
+        Tolerance of the numerical solution (``[1e-11, 1e-3]``): its
+        truncation and conditioning error bound (part of
+        ``error_estimate``) must not exceed it, otherwise
+        :class:`SlabConvergenceError` is raised.  The closed forms are exact
+        to rounding and ignore it.
     fusion : bool, keyword-only
         ``False`` drops the fusion terms (the linear theory of Sec. 3): its
         solution is returned faithfully, negative densities included, with
@@ -399,6 +399,15 @@ def slab(star, top, bottom, depth, z=None, *, tol=1e-10, fusion=True,
     Returns
     -------
     SlabProfile
+
+    Raises
+    ------
+    ValueError
+        Bad input, naming the parameter and its range; the linear theory
+        (``fusion=False``) at a resonance depth.
+    SlabConvergenceError
+        A numerical slab that does not reach ``tol`` (the message says what
+        was reached).
 
     Notes
     -----

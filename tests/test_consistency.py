@@ -111,10 +111,10 @@ def test_vertical_plateau_is_a_fixed_point():
                                    (0.5, 2.0, 6.0), (0.3, 0.4, 3.0),
                                    (1.5, 0.6, 25.0)])
 def test_bvp_equals_closed_form_to_reported_error(a, b, d):
-    """The collocation solver on horizontal symmetric data agrees with the
+    """The shooting solver on horizontal symmetric data agrees with the
     closed form of Eq. solns to within its own error_estimate."""
     num = slab("horizontal", a, b, d, method="bvp")
-    assert num.converged and num.method == "collocation"
+    assert num.converged and num.method == "shooting"
     ref = slab("horizontal", a, b, d, z=num.z)
     assert ref.method == "closed form"
     err = np.max(np.abs(num.P - ref.P) / ref.P)
