@@ -142,7 +142,6 @@ def run(quick: bool) -> dict:
             if name.startswith("type III") and d > 1e3 and quick:
                 continue
             tol = 1e-8 if name.startswith("type III") else 1e-10
-            ref = slab("horizontal", a, b, d)
             t, prof = _timed(lambda: slab("horizontal", a, b, d,
                                           method="bvp", tol=tol), 1)
             exact = slab("horizontal", a, b, d, z=prof.z)
@@ -156,7 +155,6 @@ def run(quick: bool) -> dict:
                 bvp_time=tb, bvp_error=None if Pb is None else _rel(
                     Pb, exact.P), bvp_message=msg, closed_time=_timed(
                     lambda: slab("horizontal", a, b, d, z=prof.z), 3)[0]))
-            del ref
     return dict(rows=rows, quick=quick)
 
 

@@ -59,7 +59,7 @@ from ._slab_closed import closed_form as _closed_form
 from ._slab_closed import linear_closed as _linear_closed
 from ._slab_shooting import Reduced, SlabConvergenceError, Spec, \
     fixed_spectrum, solve_shooting
-from .fixed import FixedPoint, fixed_point
+from .fixed import fixed_point
 from .star import Star, Stress, as_star
 
 __all__ = ["SlabProfile", "SlabConvergenceError", "slab"]
