@@ -75,7 +75,6 @@ _MAX_SEGMENTS = 40000
 _PROBE_DEPTH = 16.0     # first (full-interval) solve of a deeper slab
 _TAIL = math.log(1e18)  # neglected modes of a split solve: < 1e-18
 _THIN = 1e-8            # d r below it: two-term expansion
-_DEBUG = False
 _NORM_SHARE = 3.0
 
 
@@ -836,8 +835,6 @@ def _try_split(sys, spec, prob, cur, length, nsteps):
                 break
             uv = new.uv.copy()
         _newton(new, nsteps)
-    except SlabConvergenceError as exc:
-        if _DEBUG:
-            print("split failed:", exc)
-        return None
+    except SlabConvergenceError:
+        return None             # the caller continues in depth instead
     return new
