@@ -49,7 +49,7 @@ from .icosa_response import (GaussianLoad3D, IcosaLargeDepth, IcosaResponse,
                              icosa_response)
 from .nonlinear import (NonlinearProgress, NonlinearResponse,
                         NonlinearSolveError, nonlinear_response)
-from .slab import SlabProfile, slab
+from .slab import SlabConvergenceError, SlabInterior, SlabProfile, slab
 from .phase import PhasePortrait, phase_portrait
 
 __all__ = [
@@ -85,7 +85,7 @@ __all__ = [
     "NonlinearProgress", "NonlinearResponse", "NonlinearSolveError",
     "nonlinear_response",
     # slab
-    "SlabProfile", "slab",
+    "SlabConvergenceError", "SlabInterior", "SlabProfile", "slab",
     # phase
     "PhasePortrait", "phase_portrait",
 ]

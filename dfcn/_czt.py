@@ -17,9 +17,9 @@ from functools import lru_cache
 import numpy as np
 from scipy import fft as sp_fft
 
-from .slab import _two_product
+from ._floats import two_product
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 
 
 def _is_uniform(x):
@@ -54,7 +54,7 @@ def _chirp(t, k):
         p = t_hi * K
         err = (t - t_hi) * K
     else:
-        p, err = _two_product(t, K)
+        p, err = two_product(t, K)
     nq = np.rint(p * (1 / (2 * math.pi)))
     r = ((p - nq * _C1) - nq * _C2) - nq * _C3 + err
     out = np.empty(r.shape, complex)

@@ -28,7 +28,7 @@ from scipy.linalg import null_space
 from .linear import fourier_operator
 from .star import boltzmann_jacobian
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 _MAXITER = 80
 #: Eigenvectors from the block form for |q| below this fraction of the fast
 #: scale (the slow pair is nearly degenerate there).

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 
 # Gauss-Kronrod 21 / Gauss 10 on [-1, 1] (QUADPACK's qk21).
 _XK = np.array([

@@ -42,7 +42,7 @@ from scipy import fft as sp_fft
 from . import _icosa_modes as modes
 from .icosa import icosa_star
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 _MAX_HALVINGS = 6
 _MAX_NODES = 400_000        # eigen-solves of one grid (memory / time guard)
 _CHUNK = 6_000_000          # complex entries of one evaluation block

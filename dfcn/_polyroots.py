@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 _LEVEL0 = 256        # stride of the anchors (companion-matrix eig)
 
 _LEVEL_RATIO = 16    # stride ratio of successive continuation levels

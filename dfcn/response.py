@@ -82,7 +82,7 @@ __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
            "flamant", "asymptotic_response", "AsymptoticResponse",
            "SlowBranches", "slow_branches"]
 
-_EPS = np.finfo(float).eps
+from ._floats import EPS as _EPS  # noqa: E402
 _RTOL_RANGE = (1e-12, 1e-1)
 _RTOL_POLISH = 1e-8     # below it the eigenvalues are polished (spectrum)
 _MAX_HALVINGS = 8        # a posteriori refinements of the step per depth

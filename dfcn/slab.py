@@ -54,7 +54,6 @@ import numpy as np
 
 from ._checks import real_array, real_scalar
 from ._floats import EPS as _EPS
-from ._floats import two_product as _two_product  # noqa: F401 (re-export)
 from ._slab_closed import closed_form as _closed_form
 from ._slab_closed import linear_closed as _linear_closed
 from ._slab_shooting import Reduced, SlabConvergenceError, Spec, \

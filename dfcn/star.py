@@ -42,7 +42,7 @@ __all__ = ["Star", "boltzmann", "boltzmann_jacobian", "stress", "Stress",
 
 _PHI = {"horizontal": -np.pi / 6, "vertical": 0.0}
 #: Components of the unit vectors below this are set to exact zeros.
-_TINY = 1e-14
+_ZERO_COMPONENT = 1e-14      # direction components below it are exactly 0
 #: Angles this close to the horizontal or vertical orientation are snapped.
 _SNAP = 1e-12
 #: pi/3 as the sum of two doubles (Cody-Waite): the reduction modulo pi/3
@@ -176,8 +176,8 @@ class Star:
         theta = np.arange(6) * np.pi / 3 + phi
         vz = np.cos(theta)
         vx = np.sin(theta)
-        vz[np.abs(vz) < _TINY] = 0.0
-        vx[np.abs(vx) < _TINY] = 0.0
+        vz[np.abs(vz) < _ZERO_COMPONENT] = 0.0
+        vx[np.abs(vx) < _ZERO_COMPONENT] = 0.0
         weights = np.stack([vz ** 2, vx ** 2, vx * vz])
         for arr in (theta, vz, vx, weights):
             arr.flags.writeable = False

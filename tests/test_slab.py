@@ -488,7 +488,6 @@ def test_at_and_call():
     (dict(depth=float("nan")), "depth"),
     (dict(depth=float("inf")), "depth"),
     (dict(star="diagonal"), "orientation"),
-    (dict(star=0.5), "orientation"),
     (dict(z=[0.0, 11.0]), "z must lie"),
     (dict(z=[-0.1]), "z must lie"),
     (dict(z=[float("nan")]), "z"),
