@@ -530,8 +530,10 @@ def test_cache_reuses_eigen_solves(monkeypatch):
     x = np.linspace(-10, 10, 1001)
     first = s.evaluate(x, 1.0)
     calls = []
-    orig = s._modes
-    monkeypatch.setattr(s, "_modes", lambda q: calls.append(len(q)) or orig(q))
+    mod = _module()
+    orig = mod.decaying_modes
+    monkeypatch.setattr(mod, "decaying_modes",
+                        lambda fp, q, **kw: calls.append(np.size(q)) or orig(fp, q, **kw))
     again = s.evaluate(x, 1.0)
     np.testing.assert_array_equal(again.P, first.P)
     s.evaluate(x, 1.05)
@@ -764,17 +766,23 @@ def test_two_by_two_solve():
     ("vertical", 2.0, V15, 0.5, 1e-8),
     ("vertical", 1.01, V15, 20.0, 1e-4),
 ])
-def test_sampled_envelope_tail_bounds_the_dense_one(star, p, load, z, rtol):
+def test_sampled_envelope_tail_bounds_the_dense_one(star, p, load, z, rtol,
+                                                    monkeypatch):
     """The tail bound from the grid, the few nodes past its end and the
-    dyadic samples is above the envelope integrated on a dense grid."""
+    dyadic samples is above the envelope integrated on a dense grid (the
+    trapezoid rule's plan; at p = 1.01 the rule forced by raising the
+    switch to the graded one)."""
+    monkeypatch.setattr(_module(), "_D_GRADED", math.inf)
     s = ResponseSolver(star, p, load, rtol)
+    assert not s.graded
     x = np.linspace(-3 - 1.2 * z, 3 + 1.2 * z, 401)
     r = s.evaluate(x, z)
     h, qmax = float(r.q_step), float(r.q_max)
     k = int(round(-math.log2(h)))
-    lo, hi = s._support(np.array([z]), rtol)
-    tol = 0.3 * rtol * s._scale_guess(np.array([z]), lo, hi)
-    plan = s._plan(k, np.array([z]), 0.25 * tol, None)
+    rule = s._trapezoid
+    lo, hi = rule.support(np.array([z]), rtol)
+    tol = 0.3 * rtol * rule.scale_guess(np.array([z]), lo, hi)
+    plan = rule.plan(k, np.array([z]), 0.25 * tol, None)
     q0 = plan.last[0] * h
     assert q0 <= qmax
     q = q0 + np.geomspace(1e-3 * h, 2 * math.sqrt(720) / load.width, 3000)
