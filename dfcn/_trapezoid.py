@@ -226,7 +226,7 @@ class TrapezoidRule:
         a model envelope drops to ``thr``: the stresses' envelope at
         ``q = 0`` times the load's Gaussian and ``exp(-z min(D q^2, r))``,
         ``D`` the smaller diffusion constant (Eq. kab) and ``r`` the large-q
-        decay rate of the slowest decaying mode (see ``_large_q_rate``).
+        decay rate of the slowest decaying mode (``large_q_rate``).
         Only a first guess for the grid (the plan checks it)."""
         w = self.width
         D = float(self.branches.D.min())

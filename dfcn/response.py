@@ -23,6 +23,7 @@ assuming the ``x -> -x`` symmetry)
 At ``q = 0`` the decaying subspace is the null space ``span{P vz, P vx}``
 plus the fast decaying modes: ``Q(0)`` exactly, hence the forces
 ``F_z = int sigma_zz dx`` and ``F_x = int sigma_xz dx`` (force balance).
+The modes with their coefficients: :mod:`dfcn._loaded_modes`.
 
 Two wavenumber rules (engines beside this module):
 
@@ -31,7 +32,7 @@ Two wavenumber rules (engines beside this module):
   ``c_j z`` of variance ``2 D_j z``, Eq. responselargez) and the ``x`` asked
   for; its error is exactly the periodic images (Poisson summation),
   estimated by ``|p_h - p_2h|``; sums by an exact chirp-z transform
-  (:mod:`dfcn._czt`);
+  (:mod:`dfcn._trapezoid`, :mod:`dfcn._czt`);
 * near and at ``p = 1`` (``D > 8``): composite Gauss-Kronrod panels graded
   geometrically down to ``c / D`` (the scale of the slow pair's change from
   ``-D q^2 + i c q``, Eq. kab, to ``~ -|q|``), with ``|K21 - G10|`` at every
@@ -57,6 +58,7 @@ outside ``[1e-6, 1e6]``.  Findings and the measured costs: ``docs/response.md``.
 
 from __future__ import annotations
 
+import functools
 import math
 import types
 from dataclasses import dataclass
@@ -64,15 +66,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _graded, _trapezoid
+from . import _graded, _loaded_modes, _trapezoid
 from ._checks import real_array, real_scalar
 # (_czt_plan_cached is imported so that clearing this module's caches, as
 # the benchmarks do for cold timings, clears the chirp-z plans too)
 from ._czt import _czt_plan_cached  # noqa: F401
 from ._resolve import check_conditioning, resolve_fixed_point
 from .fixed import FixedPoint
-from .linear import fourier_operator
-from .spectrum import _low_q, decaying_modes
+from .spectrum import _low_q
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
@@ -80,14 +81,12 @@ __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
            "flamant", "asymptotic_response", "AsymptoticResponse",
            "SlowBranches", "slow_branches"]
 
-_EPS = np.finfo(float).eps
 _RTOL_RANGE = (1e-12, 1e-1)
 _RTOL_POLISH = 1e-8     # below it the eigenvalues are polished (spectrum)
 _FIELDS = ("all", "sigma_zz")   # what evaluate computes
 _D_GRADED = 8.0          # above it (near p = 1) the graded rule (_graded)
 _A_MIN = 1e-7            # 0 < anisotropy < _A_MIN: refused (unresolvable)
 _X_MAX = 1e9             # |x|, z beyond: refused (no grid reaches them)
-_Q_NEAR = 1.0            # graded rule: plain eig below, decaying_modes above
 _Z_BLOCK = 1024          # depths evaluated at once
 _WIDTH_RANGE = (1e-6, 1e6)   # load widths the solver accepts
 
@@ -529,9 +528,11 @@ class ResponseSolver:
             # Range D / c of the slow tail near p = 1 (see TrapezoidRule.support).
             self._tail_range = float(D.max() / max(np.abs(c).max(), 1e-300))
         self._w_sig = star.stress_weights
-        self._w_abs = np.abs(self._w_sig)
-        self._kappa0, self._B0 = self._zero_mode()
-        self._absS0 = self._moduli(self._B0)
+        self._loaded = _loaded_modes.LoadedModes(
+            fp, star, functools.partial(load._transform, self.amplitudes),
+            self._polish)
+        self._kappa0, self._B0 = self._loaded.zero_mode()
+        self._absS0 = self._loaded.moduli(self._B0)
         # Large-q decay rate of the slowest decaying mode: M(q) -> -i q vx/vz
         # + J C^-1 (J_{n, n+3} = 0 couples no two directions of equal
         # vx/vz), so kappa_n -> -i q vx_n/vz_n + J_nn/vz_n, J_nn = -(1 +
@@ -551,125 +552,19 @@ class ResponseSolver:
         # Near p = 1 (D > _D_GRADED) and at p = 1: the graded rule.
         self.graded = self.isotropic or float(self.branches.D.max()) > _D_GRADED
         if not self.graded:
-            self._trapezoid = _trapezoid.TrapezoidRule(
-                self._modes, self._moduli, self._kappa0, self._B0, self._w_sig,
-                self.branches, load.width, self._force, self.amplitudes,
-                self._tail_range, self._large_q_rate, self._e_top)
+            self._trapezoid_rule = _trapezoid.TrapezoidRule(
+                self._loaded.modes, self._loaded.moduli, self._kappa0,
+                self._B0, self._w_sig, self.branches, load.width, self._force,
+                self.amplitudes, self._tail_range, self._large_q_rate,
+                self._e_top)
         else:
-            self._rule = _graded.GradedRule(
-                _graded.PanelStore(self._modes_plain, self._moduli),
+            self._graded_rule = _graded.GradedRule(
+                _graded.PanelStore(self._loaded.modes_plain,
+                                   self._loaded.moduli),
                 self._w_sig,
                 0.0 if self.isotropic else 1.0 / self._tail_range,
                 self._e_top, self._model_envelope,
                 float(np.max(np.abs(star.vx[down] / star.vz[down]))))
-
-    # -- spectral data ------------------------------------------------------
-
-    def _modes(self, q):
-        """kappa (nq, m) and B = V c (nq, 6, m) at nonzero q."""
-        try:
-            dm = decaying_modes(self.fixed_point, q, polish=self._polish)
-        except ValueError as err:
-            raise ValueError(f"{err}: the fixed point has no decaying "
-                             "response for this star (check p / tilt)") from None
-        V = dm.vectors
-        g = self.load._transform(self.amplitudes, dm.q)[:, :, None]
-        return dm.kappa, V * _solve(V[:, self.top, :], g)[:, None, :]
-
-    def _modes_plain(self, q):
-        """:meth:`_modes` for ``q >= 1``; below, plain batched eig of
-        ``M(q)`` (Eq. linearh),
-        for the graded rule, and ``||M||_F / sep`` (n,), ``sep`` the distance
-        of the decaying roots from the others: the relative rounding of the
-        decaying subspace in units of eps.
-
-        Absolute error ``~ eps ||M||`` in ``kappa``, enough for
-        ``rtol >= 1e-8`` (near ``q = 0`` close to ``p = 1`` the polynomial
-        roots of :func:`decaying_modes` are polished one by one, which costs
-        more than the whole rule).  Rows where the Bauer-Fike radius of eig
-        reaches the sign of a real part are in doubt (only at q within
-        ~1e-8 of 0, close to p = 1): they take the accurate path."""
-        far = q >= _Q_NEAR
-        if far.any():
-            # Away from q = 0 the decaying roots are well separated from
-            # the rest: the (faster, batched) path of decaying_modes.
-            kf, Bf = self._modes(q[far])
-            if far.all():
-                return kf, Bf, np.full(q.size, 100.0)
-            kn, Bn, cn = self._modes_plain(q[~far])
-            kappa = np.empty((q.size,) + kf.shape[1:], complex)
-            B = np.empty((q.size,) + Bf.shape[1:], complex)
-            cond = np.full(q.size, 100.0)
-            kappa[far], B[far] = kf, Bf
-            kappa[~far], B[~far], cond[~far] = kn, Bn, cn
-            return kappa, B, cond
-        m = self.top.size
-        out_k = np.empty((q.size, m), complex)
-        out_B = np.empty((q.size, 6, m), complex)
-        gap = np.empty((q.size, 2))
-        norm = np.empty(q.size)
-        sep = np.empty(q.size)
-        for s in range(0, q.size, 4096):
-            op = fourier_operator(self.fixed_point, q[s:s + 4096])
-            w, v = np.linalg.eig(op.M)
-            norm[s:s + 4096] = np.linalg.norm(op.M, axis=(1, 2))
-            order = np.argsort(w.real, axis=1)
-            ws = np.take_along_axis(w, order, axis=1)
-            # (separation of the decaying subspace from the rest)
-            sep[s:s + 4096] = np.abs(ws[:, :m, None] - ws[:, None, m:]).min(
-                axis=(1, 2))
-            gap[s:s + 4096] = np.take_along_axis(w.real, order[:, m - 1:m + 1],
-                                                 axis=1)
-            order = order[:, :m]
-            kappa = np.take_along_axis(w, order, axis=1)
-            V = op.lift @ np.take_along_axis(v, order[:, None, :], axis=2)
-            g = self.load._transform(self.amplitudes, q[s:s + 4096])[:, :, None]
-            out_k[s:s + 4096] = kappa
-            out_B[s:s + 4096] = V * _solve(V[:, self.top, :], g)[:, None, :]
-        # Where the rounding of eig may hide the sign of a real part (its
-        # Bauer-Fike radius, 1e3 * 16 eps ||M||_F, reaches a decaying root or
-        # the next one), the accurate path.
-        r = 1e3 * 16 * _EPS * norm
-        doubt = (gap[:, 0] > -r) | (gap[:, 1] < r)
-        if doubt.any():
-            out_k[doubt], out_B[doubt] = self._modes(q[doubt])
-        with np.errstate(divide="ignore"):
-            cond = np.where(sep > 0, norm / sep, np.inf)
-        return out_k, out_B, np.minimum(cond, 1.0 / _EPS)
-
-    def _moduli(self, B):
-        """``sum_n |w_sn B_nm|`` (..., 3, m) of ``B`` (..., 6, m): the
-        weights of the stresses' envelope (Eq. stresstensor)."""
-        return self._w_abs @ np.abs(B)
-
-    def _zero_mode(self):
-        """Exact q = 0 data: null space of J plus the fast decaying modes.
-
-        With two entering directions (the horizontal star) the two decaying
-        modes near ``q = 0`` are the slow pair (``D > 0`` is checked), so
-        there is no fast decaying mode and the null space is the whole
-        decaying subspace: no eigen-solve.
-        """
-        fp, star = self.fixed_point, self.star
-        m = len(star.top)
-        null = np.stack([fp.P * star.vz, fp.P * star.vx], axis=1)
-        if m == 2:
-            V = null.astype(complex)
-            kappa = np.zeros(2, complex)
-        else:
-            op = fourier_operator(fp, [0.0])
-            w, v = np.linalg.eig(op.M[0])
-            scale = max(1.0, np.max(np.abs(w)))
-            fast = np.flatnonzero(w.real < -1e-7 * scale)
-            if fast.size != m - 2:
-                raise ValueError(
-                    "the fixed point has no decaying response for this star "
-                    f"(found {fast.size} fast decaying modes at q = 0, "
-                    f"expected {m - 2})")
-            V = np.concatenate([null, op.lift[0] @ v[:, fast]], axis=1)
-            kappa = np.concatenate([[0.0, 0.0], w[fast]]).astype(complex)
-        g0 = self.load._transform(self.amplitudes, np.zeros(1))
-        return kappa, V * _solve(V[self.top][None], g0[:, :, None])
 
     # -- evaluation ---------------------------------------------------------
 
@@ -700,7 +595,7 @@ class ResponseSolver:
             return _concat(parts, x_in, zz_only)
         if self.graded:
             return self._evaluate_graded(x, z, x_in, z_in, zz_only)
-        P, err, scale, hstep, qmax = self._trapezoid.evaluate(
+        P, err, scale, hstep, qmax = self._trapezoid_rule.evaluate(
             x, z, self.rtol, zz_only)
         return self._result(x, z, x_in, z_in, zz_only, P, err, scale, hstep,
                             qmax)
@@ -714,7 +609,7 @@ class ResponseSolver:
                 f"{_graded.MAX_NODES:.0e}); ask for x closer to the load "
                 "(|x| + 2 z <= ~1e4) or a larger rtol")
 
-        P, quad, tail, noise, scale, dq, qcut = self._rule.evaluate(
+        P, quad, tail, noise, scale, dq, qcut = self._graded_rule.evaluate(
             x, z, self.rtol, zz_only, self._probe_points, fail)
         err = quad + tail + noise
         return self._result(x, z, x_in, z_in, zz_only, P, err, scale, dq, qcut)
@@ -847,17 +742,17 @@ class ResponseSolver:
         z = real_array("z", np.atleast_1d(z), ndim=1, low=0.0)
         nx = x.size
         if self.graded:
-            k = self._rule.widths(x, z)
-            qe = np.array([self._rule.a_priori_end(z[i:i + 1], int(k[i]),
-                                                   self.rtol)[0]
+            rule = self._graded_rule
+            k = rule.widths(x, z)
+            qe = np.array([rule.a_priori_end(z[i:i + 1], int(k[i]), self.rtol)[0]
                            for i in range(z.size)])
-            m0 = np.array([self._rule.first_level(int(kk)) for kk in k])
+            m0 = np.array([rule.first_level(int(kk)) for kk in k])
             panels = qe * 2.0 ** k + (m0 - k) / 2 + 1
             nodes = 21 * panels
             work = float((nodes * (nx + 17)).sum())
             drivers = "x far from the load (|x| + 2 z large), a narrow load"
         else:
-            nodes, work = self._trapezoid.cost(x, z, self.rtol)
+            nodes, work = self._trapezoid_rule.cost(x, z, self.rtol)
             drivers = ("a wide x range or a deep z (a fine step), a narrow "
                        "load (a long q range)")
         n = int(np.max(nodes))
@@ -869,18 +764,6 @@ class ResponseSolver:
                       f"and {z.size} depth(s) x {nx} point(s): {drivers}")
         return CostHint(method="graded" if self.graded else "trapezoid",
                         nodes=n, work=work, slow=slow, reason=reason)
-
-def _solve(A, b):
-    """``x`` of ``A x = b`` for stacked (nq, m, m), (nq, m, 1): shape (nq, m).
-    Two by two (the horizontal star) by Cramer's rule, accurate to
-    ``cond(A) eps`` like elimination, without the batched LAPACK overhead."""
-    if A.shape[-1] == 2:
-        a, b_, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-        r0, r1 = b[:, 0, 0], b[:, 1, 0]
-        det = a * d - b_ * c
-        return np.stack([(d * r0 - b_ * r1) / det, (a * r1 - c * r0) / det], axis=1)
-    return np.linalg.solve(A, b)[:, :, 0]
-
 
 # ---------------------------------------------------------------------------
 # Public functions

@@ -274,7 +274,7 @@ def test_tightest_rtol(hh):
 
 def test_zero_wavenumber_limit(hh):
     """The exact q = 0 data are the q -> 0 limit of the decaying modes."""
-    kappa, B = hh._modes(np.array([1e-6]))
+    kappa, B = hh._loaded.modes(np.array([1e-6]))
     np.testing.assert_allclose(B[0].sum(axis=1), hh._B0.sum(axis=1),
                                rtol=1e-5, atol=1e-8)
     np.testing.assert_allclose(kappa[0], 0.0, atol=1e-5)
@@ -530,7 +530,7 @@ def test_cache_reuses_eigen_solves(monkeypatch):
     x = np.linspace(-10, 10, 1001)
     first = s.evaluate(x, 1.0)
     calls = []
-    mod = _module()
+    mod = _modes_module()
     orig = mod.decaying_modes
     monkeypatch.setattr(mod, "decaying_modes",
                         lambda fp, q, **kw: calls.append(np.size(q)) or orig(fp, q, **kw))
@@ -705,6 +705,11 @@ def _module():
     return sys.modules["dfcn.response"]
 
 
+def _modes_module():
+    from dfcn import _loaded_modes
+    return _loaded_modes
+
+
 def _czt():
     from dfcn import _czt
     return _czt
@@ -752,7 +757,7 @@ def test_period_sum_matches_direct(n, N):
 
 
 def test_two_by_two_solve():
-    mod = _module()
+    mod = _modes_module()
     rng = np.random.default_rng(2)
     A = rng.normal(size=(50, 2, 2)) + 1j * rng.normal(size=(50, 2, 2))
     b = rng.normal(size=(50, 2, 1)) + 1j * rng.normal(size=(50, 2, 1))
@@ -779,14 +784,14 @@ def test_sampled_envelope_tail_bounds_the_dense_one(star, p, load, z, rtol,
     r = s.evaluate(x, z)
     h, qmax = float(r.q_step), float(r.q_max)
     k = int(round(-math.log2(h)))
-    rule = s._trapezoid
+    rule = s._trapezoid_rule
     lo, hi = rule.support(np.array([z]), rtol)
     tol = 0.3 * rtol * rule.scale_guess(np.array([z]), lo, hi)
     plan = rule.plan(k, np.array([z]), 0.25 * tol, None)
     q0 = plan.last[0] * h
     assert q0 <= qmax
     q = q0 + np.geomspace(1e-3 * h, 2 * math.sqrt(720) / load.width, 3000)
-    kappa, B = s._modes(q)
+    kappa, B = s._loaded.modes(q)
     env = np.einsum("qnm,qm->qn", np.abs(B), np.exp(kappa.real * z))
     w = np.abs(np.stack([s.star.vz ** 2, s.star.vx ** 2, s.star.vx * s.star.vz]))
     env = (env @ w.T).max(axis=1)          # envelopes of the three stresses
@@ -798,7 +803,7 @@ def test_cold_call_eigen_solves(monkeypatch):
     """A cold evaluate solves the eigenproblem in one call (the grid to the
     a priori cut-off, the nodes past its end and the dyadic envelope
     samples), at few wavenumbers beyond the grid; a new depth reuses them."""
-    mod = _module()
+    mod = _modes_module()
     calls = []
     orig = mod.decaying_modes
     monkeypatch.setattr(mod, "decaying_modes",
@@ -823,7 +828,7 @@ def test_large_q_decay_rate_closed_form():
                      (-0.3, dict(p=5.0)), ("vertical", dict(anisotropy=1.2, tilt=0.15))):
         s = ResponseSolver(star, kw.get("p"), GaussianLoad({int(Star(star).top[0]): 1.0}, 0.3),
                            1e-6, **{k: v for k, v in kw.items() if k != "p"})
-        kappa, _ = s._modes(np.array([1e5]))
+        kappa, _ = s._loaded.modes(np.array([1e5]))
         assert -kappa.real.max() == pytest.approx(s._large_q_rate, rel=1e-4)
 
 
