@@ -14,5 +14,11 @@ work     slow solves in killable child processes: latest input wins, time
 url      the scene in the address bar: validated decoding, encoding, the
          history model (discrete changes push, drags replace, Back restores)
 views    the Panel widgets and the page layout, built once per session
+teach    the teaching content: introduction, illustrations, what to notice
+         per view and preset, the paper's figures in full, CSV names/units
+server   the server-level guards: Host and Origin allow-lists, the session
+         limit, SIGTERM within seconds, settings from the environment
+app_hooks  Bokeh's lifecycle hooks that install the guards (loaded by
+         ``panel serve app`` before the first session)
 main     the entry point (``panel serve app``)
 """

@@ -2,9 +2,9 @@
 
 Everything is built inside this script, which Panel runs once per session:
 sessions share no mutable state.  The scene lives in the URL: a link
-reopens the same scene (see :func:`app.views.sync_url`, built on
-``pn.state.location.sync``); the URL is applied to the state before
-anything is computed.
+reopens the same scene (see :func:`app.views.sync_url`, which reads the
+request's query and validates every value); the URL is applied to the
+state before anything is computed.
 """
 
 import pathlib

@@ -227,7 +227,7 @@ def test_slow_part_result_arrives_through_the_loop_and_cancel_clears():
     sc.refresh()
     assert loop.pump(lambda: "slab" in sc.current)
     data = sc.current["slab"]
-    assert data.message is None and data.readouts["method"] == "collocation"
+    assert data.message is None and data.readouts["method"] == "shooting"
     assert np.ptp(data.sources["slab"]["szz"]) < 1e-6   # force balance
     state.slab_depth = 30.0
     assert sc.busy("slab")

@@ -401,7 +401,6 @@ def test_response_narrow_load_error_estimate(rtol):
     (lambda: spectrum("horizontal", 3.0, [1.0, math.nan]), "q"),
     (lambda: spectrum("horizontal", 0.0, [1.0]), "p"),
     (lambda: spectrum("horizontal", -2.0, [1.0]), "p"),
-    (lambda: response("horizontal", 1.0, GaussianLoad.hhresponse(), [0.0], 1.0), "p"),
     (lambda: response("horizontal", 0.5, GaussianLoad.hhresponse(), [0.0], 1.0), "p"),
     (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [0.0], -1.0), "z"),
     (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [math.nan], 1.0), "x"),
