@@ -508,3 +508,71 @@ def _eig_vectors(fp, q, kappa):
     pick = np.argmin(np.abs(w[:, :, None] - kappa[:, None, :]), axis=1)
     return np.take_along_axis(vec, pick[:, None, :], axis=2)
 
+
+@dataclass(frozen=True, eq=False)
+class LowQ:
+    """Low-q form ``kappa_pm ~ +-i c_pm q - D_pm q^2`` of the slow pair.
+
+    Unpacks and indexes as the pair ``(D, c)``: ``D, c = low_q(star, p)``.
+
+    Attributes
+    ----------
+    D, c : float
+        Means of the two branches, ``(D_plus + D_minus)/2`` and ``(c_plus +
+        c_minus)/2``; equal to each branch for the symmetric stars (Eq. hab,
+        Eq. vab).  ``D < 0`` means the slow pair grows with depth (``p < 1``).
+    D_plus, c_plus : float
+        The branch with ``Im kappa ~ +c_plus q`` (``q > 0``): the mode
+        ``exp(i q (x + c_plus z))``, a peak moving toward ``-x`` with depth.
+    D_minus, c_minus : float
+        The branch with ``Im kappa ~ -c_minus q``: a peak moving toward
+        ``+x``.  ``c_plus, c_minus > 0`` for the fixed points of the paper.
+    mu : ndarray, shape (2,), complex
+        Exact second-order coefficients, ``kappa = i c q + mu q^2 +
+        O(q^3)``, order (plus, minus); ``D = -Re mu``.  ``Im mu`` vanishes
+        for the unsheared fixed points.
+    """
+
+    D: float
+    c: float
+    D_plus: float
+    c_plus: float
+    D_minus: float
+    c_minus: float
+    mu: np.ndarray
+
+    @property
+    def q_AB(self):
+        """Crossover ``c / |D|`` out of region A (Fig. hhspectrum): where the
+        diffusive term ``D q^2`` equals the propagating one ``c q``."""
+        return self.c / abs(self.D)
+
+    def __iter__(self):
+        return iter((self.D, self.c))
+
+    def __len__(self):
+        return 2
+
+    def __getitem__(self, index):
+        return (self.D, self.c)[index]
+
+
+def low_q_of(fp):
+    """:func:`dfcn.low_q` of a checked fixed point (second-order perturbation
+    theory of the deflated problem, ``docs/spectrum.md``)."""
+    df = _deflation(fp)
+    if df.lam0 is None:
+        raise ValueError(
+            "p = 1 (anisotropy 0) is the isotropic fixed point: D is "
+            "infinite there and the slow roots are kappa = -|q| + O(q^2), so "
+            "the low-q form -D q^2 + i c q does not exist; use p != 1")
+    mu = df.mu
+    c = df.lam0.imag
+    plus = int(np.argmax(c))
+    minus = 1 - plus
+    mu = mu[[plus, minus]]
+    c_plus, c_minus = float(c[plus]), float(-c[minus])
+    D_plus, D_minus = float(-mu[0].real), float(-mu[1].real)
+    return LowQ(D=0.5 * (D_plus + D_minus), c=0.5 * (c_plus + c_minus),
+                D_plus=D_plus, c_plus=c_plus, D_minus=D_minus,
+                c_minus=c_minus, mu=mu)

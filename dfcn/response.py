@@ -73,7 +73,7 @@ from ._checks import real_array, real_scalar
 from ._czt import _czt_plan_cached  # noqa: F401
 from ._resolve import check_conditioning, resolve_fixed_point
 from .fixed import FixedPoint
-from .spectrum import _low_q
+from ._deflation import low_q_of
 from .star import as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
@@ -251,7 +251,7 @@ def _slow_branches(fp):
     """Per-branch ``c_j``, ``D_j`` from :func:`dfcn.spectrum.low_q` (exact
     second-order perturbation theory), as peak slopes, descending; ``fp``
     passed :func:`check_conditioning`."""
-    lq = _low_q(fp)
+    lq = low_q_of(fp)
     # low_q's "minus" branch exp(i q (x - c_minus z)) peaks at x = +c_minus z.
     return SlowBranches(c=np.array([lq.c_minus, -lq.c_plus]),
                         D=np.array([lq.D_minus, lq.D_plus]))

@@ -49,9 +49,9 @@ from numpy.lib.mixins import NDArrayOperatorsMixin
 
 from ._charpoly import _bivariate_cached, _monic
 from ._checks import InputTypeError, flag, real_array
-from ._deflation import (_cache_key, _deflation, _deflation_cached,
+from ._deflation import (LowQ, _cache_key, _deflation, _deflation_cached,
                          _null_vectors, _roots, _seed_slow, _sort_rows,
-                         _symmetrise_pairs)
+                         _symmetrise_pairs, low_q_of)
 from ._fixedset import FixedPoint
 from ._polyroots import _continuation, _polished, _quartic
 from ._resolve import check_conditioning, resolve_fixed_point
@@ -153,54 +153,6 @@ class DecayingModes:
     q: np.ndarray
     kappa: np.ndarray
     vectors: np.ndarray
-
-@dataclass(frozen=True, eq=False)
-class LowQ:
-    """Low-q form ``kappa_pm ~ +-i c_pm q - D_pm q^2`` of the slow pair.
-
-    Unpacks and indexes as the pair ``(D, c)``: ``D, c = low_q(star, p)``.
-
-    Attributes
-    ----------
-    D, c : float
-        Means of the two branches, ``(D_plus + D_minus)/2`` and ``(c_plus +
-        c_minus)/2``; equal to each branch for the symmetric stars (Eq. hab,
-        Eq. vab).  ``D < 0`` means the slow pair grows with depth (``p < 1``).
-    D_plus, c_plus : float
-        The branch with ``Im kappa ~ +c_plus q`` (``q > 0``): the mode
-        ``exp(i q (x + c_plus z))``, a peak moving toward ``-x`` with depth.
-    D_minus, c_minus : float
-        The branch with ``Im kappa ~ -c_minus q``: a peak moving toward
-        ``+x``.  ``c_plus, c_minus > 0`` for the fixed points of the paper.
-    mu : ndarray, shape (2,), complex
-        Exact second-order coefficients, ``kappa = i c q + mu q^2 +
-        O(q^3)``, order (plus, minus); ``D = -Re mu``.  ``Im mu`` vanishes
-        for the unsheared fixed points.
-    """
-
-    D: float
-    c: float
-    D_plus: float
-    c_plus: float
-    D_minus: float
-    c_minus: float
-    mu: np.ndarray
-
-    @property
-    def q_AB(self):
-        """Crossover ``c / |D|`` out of region A (Fig. hhspectrum): where the
-        diffusive term ``D q^2`` equals the propagating one ``c q``."""
-        return self.c / abs(self.D)
-
-    def __iter__(self):
-        return iter((self.D, self.c))
-
-    def __len__(self):
-        return 2
-
-    def __getitem__(self, index):
-        return (self.D, self.c)[index]
-
 
 def _check_fp(fp):
     if not isinstance(fp, FixedPoint):
@@ -516,25 +468,4 @@ def low_q(star, p=None, *, anisotropy=None, tilt=None):
     >>> bool(np.isclose(D, 4 / (np.sqrt(3) * (9 - 1 / 9)))), round(c, 12)
     (True, 0.57735026919)
     """
-    return _low_q(_resolve(star, p, anisotropy, tilt))
-
-
-def _low_q(fp):
-    """:func:`low_q` of a checked fixed point."""
-    df = _deflation(fp)
-    if df.lam0 is None:
-        raise ValueError(
-            "p = 1 (anisotropy 0) is the isotropic fixed point: D is "
-            "infinite there and the slow roots are kappa = -|q| + O(q^2), so "
-            "the low-q form -D q^2 + i c q does not exist; use p != 1")
-    mu = df.mu
-    c = df.lam0.imag
-    plus = int(np.argmax(c))
-    minus = 1 - plus
-    mu = mu[[plus, minus]]
-    c_plus, c_minus = float(c[plus]), float(-c[minus])
-    D_plus, D_minus = float(-mu[0].real), float(-mu[1].real)
-    return LowQ(D=0.5 * (D_plus + D_minus), c=0.5 * (c_plus + c_minus),
-                D_plus=D_plus, c_plus=c_plus, D_minus=D_minus,
-                c_minus=c_minus, mu=mu)
-
+    return low_q_of(_resolve(star, p, anisotropy, tilt))
