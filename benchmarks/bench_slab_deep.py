@@ -121,8 +121,8 @@ def baseline(star, top, bottom, d, z, *, budget, tol=1e-8):
 
 def run(quick: bool) -> dict:
     depths = (20.0, 100.0) if quick else (20.0, 100.0, 1000.0, 1e4)
-    budget = 10.0 if quick else 60.0
-    repeat = 1 if quick else 3
+    budget = 10.0 if quick else 30.0
+    repeat = 1
     rows = []
     for name, star, top, bottom in ROWS:
         for d in depths:

@@ -66,7 +66,7 @@ OUT = HERE / "out"
 #: section); run after the solver benchmarks above, in this order.
 SECTIONS = ("isotropic", "icosa_response")
 #: Sections too slow for ``--quick`` (the nonlinear solve: minutes).
-FULL_SECTIONS = ("nonlinear",)
+FULL_SECTIONS = ("slab_deep", "nonlinear")
 APP_JSON = OUT / "app_latency.json"
 APP_SCRIPT = HERE / "app_latency.py"
 
