@@ -204,6 +204,12 @@ def icosa_star():
     -------
     IcosaStar
         Immutable; the same object on every call.
+
+    Examples
+    --------
+    >>> st = icosa_star()
+    >>> st.sz[:4].round(4)                       # s_z = 1, then the three sqrt5/3
+    array([1.    , 0.7454, 0.7454, 0.7454])
     """
     v = _dodecahedron()
     ez = np.ones(3) / np.sqrt(3.0)
@@ -304,6 +310,12 @@ def icosa_boltzmann(P, *, fusion=True):
     ndarray, shape (20, ...)
         ``R_n`` with ``n . grad P_n = R_n`` (see the module docstring).
         ``sum_n n R_n = 0`` identically.
+
+    Examples
+    --------
+    >>> fp = icosa_fixed_point(2.0)
+    >>> bool(np.abs(icosa_boltzmann(fp.P)).max() < 1e-12)   # a fixed point
+    True
     """
     fusion = flag("fusion", fusion)
     P = _check_P(P)
@@ -318,7 +330,13 @@ def icosa_boltzmann(P, *, fusion=True):
 
 
 def icosa_boltzmann_jacobian(P, *, fusion=True):
-    """Jacobian ``dR_n/dP_m`` of :func:`icosa_boltzmann`, shape (20, 20, ...)."""
+    """Jacobian ``dR_n/dP_m`` of :func:`icosa_boltzmann`, shape (20, 20, ...).
+
+    Examples
+    --------
+    >>> icosa_boltzmann_jacobian(icosa_fixed_point(2.0).P).shape
+    (20, 20)
+    """
     fusion = flag("fusion", fusion)
     P = _check_P(P)
     st = icosa_star()
@@ -353,6 +371,11 @@ def icosa_stress(P):
     -------
     ndarray, shape (3, 3, ...)
         Components in the order ``(x, y, z)``.
+
+    Examples
+    --------
+    >>> icosa_stress(icosa_fixed_point(2.0).P).round(3)[2, 2]   # sigma_zz
+    np.float64(17.997)
     """
     P = _check_P(P)
     v = icosa_star().vectors
@@ -425,6 +448,12 @@ def icosa_fixed_point(p=None, *, beta=_SQRT5, u=None, log_P=None):
     Returns
     -------
     IcosaFixedPoint
+
+    Examples
+    --------
+    >>> fp = icosa_fixed_point(2.0)
+    >>> fp.P[:4].round(4)                        # p^3 for s_z = 1, p^beta next
+    array([8.    , 4.7111, 4.7111, 4.7111])
     """
     given = [x is not None for x in (p, u, log_P)]
     if sum(given) != 1:
@@ -488,6 +517,12 @@ def icosa_poisson_ratios(p, *, beta=_SQRT5):
     ``dP_n / d ln p = e_n P_n``; contracted with the even weights ``n_x^2``,
     ``n_z^2`` the odd part ``e_n`` alone sums to zero, so ``e_n P_n / ln p``
     may be replaced by ``e_n^2 exprel(e_n ln p)``, finite at ``p = 1``.
+
+    Examples
+    --------
+    >>> nu1, nu2 = icosa_poisson_ratios(2.0, beta=2.0)        # the paper's line
+    >>> round(nu1, 6), round(nu2, 6)
+    (0.562963, 0.242424)
     """
     fp = icosa_fixed_point(p, beta=beta)
     e = _line_exponents(real_scalar("beta", beta))
@@ -587,6 +622,12 @@ def icosa_spectrum(fp, q, *, azimuth=0.0):
     eigenvalue.  For ``q != 0`` ten eigenvalues have ``Re kappa < 0`` at
     every fixed point tested, as many as there are directions entering at
     the top.
+
+    Examples
+    --------
+    >>> sp = icosa_spectrum(icosa_fixed_point(2.0), [0.0, 1.0])
+    >>> sp.kappa.shape, sp.n_decaying.tolist()
+    ((2, 20), [4, 10])
     """
     azimuth, M0, M1 = _operators(fp, azimuth)
     q = real_array("q", q, allowed="(finite real wavenumbers, |q| <= 1e10)")
@@ -668,6 +709,12 @@ def icosa_low_q(fp, *, azimuth=0.0):
     ``c`` are the eigenvalues of ``B1 = (Y X)^-1 Y M1 X`` and, for each
     (cluster of) eigenvalue(s), ``d`` those of ``B2 = -(Y X)^-1 Y M1 G M1 X``
     projected on its eigenvectors.
+
+    Examples
+    --------
+    >>> c, d = icosa_low_q(icosa_fixed_point(2.0))   # six slow branches
+    >>> np.shape(c), np.shape(d)
+    ((6,), (6,))
     """
     _, M0, M1 = _operators(fp, azimuth)
     st = icosa_star()

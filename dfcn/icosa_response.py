@@ -297,6 +297,13 @@ def icosa_response(fixed_point, load, x, y, z, *, rtol=1e-6, fields="sigma_zz"):
     ``g_n(q) = a_n pi w^2 exp(-|q|^2 w^2 / 4)`` and summed by the trapezoid
     rule on a square grid in ``q`` (Eq. responseform); step, cut-off and
     the error estimate as in ``docs/icosa_response.md``.
+
+    Examples
+    --------
+    >>> r = icosa_response(2.0, GaussianLoad3D({0: 1.0}, 2.0), [0.0], [0.0],
+    ...                    [0.0, 5.0], rtol=1e-4)
+    >>> r.sigma_zz.shape, bool(np.all(r.error_estimate < 1e-4))
+    ((2, 1, 1), True)
     """
     return IcosaResponseSolver(fixed_point, load, rtol=rtol,
                                fields=fields).evaluate(x, y, z)
@@ -429,6 +436,13 @@ def icosa_large_depth(fixed_point, load, x, y, z, *, form="slow", rtol=1e-6,
     Returns
     -------
     IcosaLargeDepth
+
+    Examples
+    --------
+    >>> f = icosa_large_depth(2.0, GaussianLoad3D({0: 1.0}, 2.0), [0.0], [0.0],
+    ...                       [50.0], rtol=1e-4)
+    >>> f.sigma_zz.shape, round(f.force_z, 6)        # the response's force
+    ((1, 1, 1), 12.250122)
     """
     fp, x, y, z, rtol = _check(fixed_point, load, x, y, z, rtol, fields,
                                z_low_open=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -40,7 +40,8 @@ class NonlinearSolveError(RuntimeError):
         self.amplitude_reached = amplitude_reached
 
 
-class NonlinearProgress(NamedTuple):
+@dataclass(frozen=True)
+class NonlinearProgress:
     """What the ``callback`` of :func:`nonlinear_response` receives.
 
     Attributes

@@ -62,7 +62,6 @@ import functools
 import math
 import types
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
@@ -74,7 +73,7 @@ from ._czt import _czt_plan_cached  # noqa: F401
 from ._resolve import check_conditioning, resolve_fixed_point
 from .fixed import FixedPoint
 from ._deflation import low_q_of
-from .star import as_star, stress
+from .star import Stress, as_star, stress
 
 __all__ = ["GaussianLoad", "Response", "ResponseSolver", "response",
            "Extent", "CostHint",
@@ -231,7 +230,8 @@ class GaussianLoad:
 # Slow branches (Eq. kab) of a general fixed point
 # ---------------------------------------------------------------------------
 
-class SlowBranches(NamedTuple):
+@dataclass(frozen=True, eq=False)
+class SlowBranches:
     """Low-q form ``kappa_j = -i c_j q - D_j q^2 + O(q^3)`` of the two slow
     decaying branches (Eq. kab; ``c_j`` is the peak slope ``x = c_j z``).
 
@@ -245,6 +245,9 @@ class SlowBranches(NamedTuple):
 
     c: np.ndarray
     D: np.ndarray
+
+    def __iter__(self):                 # unpacks as c, D
+        return iter((self.c, self.D))
 
 
 def _slow_branches(fp):
@@ -270,6 +273,12 @@ def slow_branches(star, p=None, *, anisotropy=None, tilt=None):
     SlowBranches
         For the symmetric stars ``c = (+c, -c)`` and ``D = (D, D)`` with
         Eq. hab (horizontal) and Eq. vab (vertical).
+
+    Examples
+    --------
+    >>> b = slow_branches("horizontal", 3.0)         # Eq. hab: c = 1/sqrt(3)
+    >>> b.c.round(6), b.D.round(6)
+    (array([ 0.57735, -0.57735]), array([0.259808, 0.259808]))
     """
     return _slow_branches(check_conditioning(
         _fixed(star, p, anisotropy, tilt, check=False)))
@@ -837,12 +846,19 @@ def flamant(x, z, force=1.0, *, force_x=0.0):
 
     Returns
     -------
-    sigma_zz, sigma_xx, sigma_xz : ndarray
+    Stress
+        ``sigma_zz, sigma_xx, sigma_xz`` (it unpacks as the three):
         ``sigma = (2 / pi) (F_z cos t + F_x sin t) / r  e_r e_r`` with
         ``e_r = (x, z) / r``; for ``force_x = 0``
         ``sigma_zz = (2/pi) F z^3 / r^4``, ``sigma_xx = (2/pi) F x^2 z / r^4``,
         ``sigma_xz = (2/pi) F x z^2 / r^4`` (compression positive, the sign of
         ``sum vx vz P`` for chains pointing down-right at ``x > 0``).
+
+    Examples
+    --------
+    >>> szz, sxx, sxz = flamant([0.0, 1.0], 1.0)     # 2 z^3 / (pi (x^2 + z^2)^2)
+    >>> szz.round(6)
+    array([0.63662 , 0.159155])
     """
     force = real_scalar("force", force)
     force_x = real_scalar("force_x", force_x)
@@ -858,10 +874,12 @@ def flamant(x, z, force=1.0, *, force_x=0.0):
         raise ValueError("x, z must not be so close to the origin that the "
                          "Flamant stress ~ force / r overflows (need r > "
                          f"~1e-300 |force|); got min r = {r.min():g}")
-    return radial * cz * cz, radial * cx * cx, radial * cx * cz
+    return Stress(sigma_zz=radial * cz * cz, sigma_xx=radial * cx * cx,
+                  sigma_xz=radial * cx * cz)
 
 
-class AsymptoticResponse(NamedTuple):
+@dataclass(frozen=True, eq=False)
+class AsymptoticResponse:
     """Large-depth two-Gaussian form (Eq. responselargez).
 
     Attributes
@@ -902,6 +920,12 @@ def asymptotic_response(star, p, x, z, force_z, force_x=0.0, *,
     Returns
     -------
     AsymptoticResponse
+
+    Examples
+    --------
+    >>> a = asymptotic_response("horizontal", 3.0, [0.0, 5.7735], 10.0, 1.0)
+    >>> a.sigma_zz.round(5)                          # at x = 0 and on a peak
+    array([[0.00708, 0.08751]])
     """
     fp = _fixed(star, p, anisotropy, tilt)
     c, D = _slow_branches(fp)
