@@ -134,8 +134,9 @@ class ResponseFigures(_Figures):
                 ("sxz", "σxz", COLORS[2], "solid", 2),
                 ("flamant", "Flamant σzz", "black", "dashed", 1.5),
                 ("asym", "two-Gaussian σzz", "#9467bd", "dotted", 2.5)):
-            f.line("x", col, source=s["response"], color=c, line_dash=dash,
-                   line_width=w, legend_label=label)
+            r = f.line("x", col, source=s["response"], color=c,
+                       line_dash=dash, line_width=w, legend_label=label)
+        self.asymptote = r
         _legend(f)
         self.figure = f
         self.plots = [f]
@@ -144,6 +145,10 @@ class ResponseFigures(_Figures):
         if "labels" in data.meta:
             self.figure.xaxis.axis_label, self.figure.yaxis.axis_label = \
                 data.meta["labels"]
+        # Not drawn (nor in the legend) where it does not exist (p = 1).
+        shown = bool(data.meta.get("asymptote", True))
+        if self.asymptote.visible != shown:
+            self.asymptote.visible = shown
 
 
 class MapFigures(_Figures):

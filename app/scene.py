@@ -50,8 +50,7 @@ from . import figures
 from .state import CONTROLS, VIEW_NAMES, Explorer
 
 __all__ = ["PartData", "Part", "View", "Scene", "PARTS", "VIEWS", "SOURCES",
-           "star_of", "compute_part", "response_support", "is_slow_response",
-           "slab_is_numerical"]
+           "star_of", "compute_part", "slab_is_numerical"]
 
 log = logging.getLogger("dfcn.app")
 
@@ -173,35 +172,6 @@ def _lowq_cd(lq):
     return (lq.c_plus, lq.c_minus), (lq.D_plus, lq.D_minus)
 
 
-def response_support(c, D, width, z):
-    """Half width of the x window that holds the response at depth ``z``.
-
-    The peaks travel at the largest speed ``c`` and spread like
-    ``sqrt(2 D z)`` (Eq. kab); the load has width ``width``.  The response
-    solver will provide its own support estimate (``ResponseSolver``'s
-    support API, from the isotropic branch); this function is then replaced
-    by a call to it.
-    """
-    z = max(z, 0.0) if math.isfinite(z) else 0.0
-    w = abs(width) if math.isfinite(width) else 0.0
-    return max(4.0 * w, 2.0, 1.25 * (c * z + 4.0 * math.sqrt(2 * D * z)))
-
-
-#: Above this diffusion constant D (Eq. kab; p <~ 1.07 on the horizontal
-#: line) a response can take seconds (a fine, long wavenumber grid).
-_SLOW_D = 8.0
-
-
-def is_slow_response(D):
-    """Whether a response with diffusion constant ``D`` may take seconds.
-
-    A cost rule of the response solver; the solver will provide a cost
-    hint (from the isotropic branch) and this function is then replaced by
-    a call to it.
-    """
-    return D > _SLOW_D
-
-
 def slab_is_numerical(star, top, bottom):
     """Whether :func:`dfcn.slab` solves this slab numerically (seconds)
     rather than in closed form (the horizontal star with ``P0 = P1`` at
@@ -255,17 +225,31 @@ def _slow_slab(scene):
 
 
 def _slow_response(scene):
-    if is_slow_response(scene.spread()[1]):
-        return "near p = 1 the response spreads far: a fine wavenumber grid"
-    return ""
+    """The response at one depth: the solver's cost hint for the points
+    drawn (a new depth costs one evaluation from the cached spectral
+    data)."""
+    z = float(scene.state.z)
+    ev = scene.solver()
+    lo, hi = scene.window_guess(z)
+    hint = ev.cost(np.linspace(lo, hi, N_X), z)
+    return hint.reason if hint.slow else ""
 
 
-def _slow_profile(scene):
-    """The response at one depth: slow only until its solver is cached (a
-    new depth then costs one evaluation from the solver's spectral data)."""
-    if scene.has_solver():
+def _slow_map(scene):
+    """The map: slow when its window (the extent at the largest depth) is
+    not known and costly to find, or when the solver says the grid is."""
+    zmax = float(scene.state.map_depth)
+    if not (zmax > 0):
         return ""
-    return _slow_response(scene)
+    ev = scene.solver()
+    if ev.graded and not ev.has_extent(zmax):
+        return ("near p = 1 the window of the map (where |σzz| ≥ "
+                f"{WINDOW_FRACTION:g} of its peak) needs the graded "
+                "wavenumber rule")
+    lo, hi = _margin(*_extent_window(ev.extent(zmax)))
+    hint = ev.cost(np.linspace(lo, hi, N_MAP_X),
+                   np.linspace(0.0, zmax, N_MAP_Z))
+    return hint.reason if hint.slow else ""
 
 
 class _LRU:
@@ -283,6 +267,12 @@ class _LRU:
         if len(self._d) > self.maxsize:
             self._d.popitem(last=False)
         return value
+
+    def put(self, key, value):
+        self._d[key] = value
+        self._d.move_to_end(key)
+        if len(self._d) > self.maxsize:
+            self._d.popitem(last=False)
 
 
 def _fmt(x, digits=6):
@@ -425,7 +415,7 @@ class Scene:
         if outcome.status == "done":
             data, solvers = outcome.value
             for k, ev in solvers.items():     # reused by the next depth
-                self._solvers.get(k, lambda ev=ev: ev)
+                self._solvers.put(k, ev)
         else:
             data = PartData(message=(
                 f"No solution drawn: the solve was {outcome.message}. "
@@ -515,19 +505,23 @@ class Scene:
         return slab_profile(self.star(), top, bottom,
                             float(self.state.slab_depth))
 
-    def spread(self):
-        """``(c, D)``: the largest speed and diffusion constant of the slow
-        pair (Eq. kab), ``(1, 1)`` where they do not exist."""
-        try:
-            c, D = _lowq_cd(self.low_q())
-        except ValueError:
-            return 1.0, 1.0
-        return max(abs(v) for v in c), max(abs(v) for v in D)
-
-    def x_half(self, z):
-        """Half width of the response's x window at depth ``z``."""
-        c, D = self.spread()
-        return response_support(c, D, float(self.state.width), z)
+    def window_guess(self, z):
+        """``(lo, hi)``: a first x window for the response at depth ``z``
+        (before its extent is known): the window known at this depth (an
+        extent, or one found from samples), else the nearest known one
+        scaled to ``z``, else a window of a few depths and load widths."""
+        ev = self.solver()
+        known = ev.nearest_window(z)
+        w = abs(float(self.state.width))
+        if known is not None:
+            zr, lo, hi = known
+            if zr == z:
+                return _margin(lo, hi)
+            if zr > 0:
+                f = z / zr
+                return _margin(min(f * lo, -2 * w), max(f * hi, 2 * w))
+        half = 3.0 * z + 2.0 * w + 1.0
+        return -half, half
 
     def csv(self, view=None):
         """CSV text of the data on screen in ``view`` (default: visible).
@@ -585,6 +579,8 @@ def _compute_fixed(scene):
     name = f"rotated, φ = {_fmt(phi, 4).replace('-', '−')}°" \
         if scene.state.orientation == "rotated" else star.name
     ro = {"star": name,
+          **({"fixed point": "p = 1, the isotropic point (A = 0)"}
+             if fp.anisotropy == 0.0 else {}),
           "P0..P5": ", ".join(_fmt(v, 5) for v in fp.P),
           "anisotropy A, tilt α": f"{_fmt(fp.anisotropy, 5)}, "
                                   f"{_fmt(math.degrees(fp.tilt), 5)}°"}
@@ -667,10 +663,21 @@ def _compute_response(scene):
     fl = asym = np.full_like(x, np.nan)
     if z > 0:
         fl = np.asarray(flamant(x, z, fz, force_x=fx)[0])
-        try:
-            asym = np.asarray(ev.asymptote(x, z).sigma_zz).reshape(-1)
-        except ValueError as exc:
-            ro["two-Gaussian asymptote"] = f"— ({_plain(exc)})"
+        if ev.isotropic:
+            ro["Flamant"] = (
+                "the net force is 0 at the isotropic point (∫σzz dx = 0 "
+                "for every load: the positive core's force is balanced by "
+                "algebraic negative tails), so the elastic half-plane "
+                "under the same force draws σ = 0")
+            ro["two-Gaussian asymptote"] = (
+                "— not drawn: it does not exist at the isotropic point "
+                "p = 1 (no slow pair κ ≈ −D q² ± i c q; the slow roots are "
+                "κ = −|q|, the elastic-like decay the Flamant curve shows)")
+        else:
+            try:
+                asym = np.asarray(ev.asymptote(x, z).sigma_zz).reshape(-1)
+            except ValueError as exc:
+                ro["two-Gaussian asymptote"] = f"— ({_plain(exc)})"
     if s.response_scale == "scaled" and z > 0:
         f = math.sqrt(z)
         xs = x / z
@@ -682,43 +689,100 @@ def _compute_response(scene):
                 "flamant": fl, "asym": asym}
         labels = ("x", "σ")
     return PartData(sources={"response": cols}, readouts=ro,
-                    meta={"labels": labels})
+                    meta={"labels": labels, "asymptote": not ev.isotropic})
 
 
 #: Points across each peak when the window's grid is too coarse for it.
 N_PEAK = 401
-#: The window ends where |sigma_zz| stays below this fraction of its peak.
-EXTENT_FRACTION = 1e-3
+#: The window of the response and of the map holds every x where
+#: |sigma_zz| >= this fraction of its peak (``ResponseSolver.extent``).
+WINDOW_FRACTION = 1e-2
+#: Margin added on each side of that window (a fraction of its width).
+WINDOW_MARGIN = 0.15
+
+
+def _extent_window(e):
+    return e.lo, e.hi
+
+
+def _margin(lo, hi):
+    m = WINDOW_MARGIN * (hi - lo)
+    return lo - m, hi + m
+
+
+def _window_text(lo, hi, e=None, tail_range=None):
+    """The window and the slow tail outside it, for the readout."""
+    text = (f"{_fmt(lo, 3)} ≤ x ≤ {_fmt(hi, 3)} holds every x where |σzz| ≥ "
+            f"{WINDOW_FRACTION:g} of its peak")
+    rng = e.tail_range if e is not None else tail_range
+    if e is not None:
+        text += (f"; outside it, the slow tail: at most {_fmt(e.tail, 2)} of "
+                 f"the peak (at x = {_fmt(e.tail_x, 3)}; sampled to "
+                 f"{_fmt(e.tail_reach, 3)} beyond the window)")
+    if rng is not None:
+        text += ("; the tails are algebraic at the isotropic point"
+                 if math.isinf(rng) else
+                 f"; the slow tail's range D/c = {_fmt(rng, 3)}")
+    return text
+
+
+def _window_from_data(ev, z, lo, hi):
+    """Sample the response at depth ``z`` on ``N_X`` points, choosing the
+    window from the samples: widened while |sigma_zz| at an edge is above
+    ``WINDOW_FRACTION`` of the peak, narrowed (once) to the samples'
+    extent when far wider.  Near p = 1, where the solver's full extent
+    (with its tail probe far out) costs several evaluations, this keeps a
+    depth change to one or two.  Returns ``(x, response, (lo, hi))``."""
+    for attempt in range(8):
+        x = np.linspace(lo, hi, N_X)
+        r = ev(x, z)
+        a = np.abs(np.asarray(r.sigma_zz).reshape(-1))
+        peak = float(a.max())
+        big = np.flatnonzero(a >= WINDOW_FRACTION * peak) if peak > 0 \
+            else np.zeros(0, int)
+        if not big.size:
+            return x, r, (lo, hi)
+        if (big[0] == 0 or big[-1] == x.size - 1) and attempt < 7:
+            mid, half = 0.5 * (lo + hi), hi - lo
+            lo, hi = mid - half, mid + half
+            continue
+        elo = float(x[max(big[0] - 1, 0)])
+        ehi = float(x[min(big[-1] + 1, x.size - 1)])
+        nlo, nhi = _margin(elo, ehi)
+        if nhi - nlo < 0.6 * (hi - lo) and attempt < 7:
+            lo, hi = nlo, nhi
+            # the edges of the narrowed window were measured below the
+            # fraction: one more evaluation draws it
+            x = np.linspace(lo, hi, N_X)
+            return x, ev(x, z), (elo, ehi)
+        return x, r, (elo, ehi)
+    return x, r, (lo, hi)  # pragma: no cover - the loop returns
 
 
 def _sampled_response(scene, ev, z):
     """x and the response evaluated there, resolving what is computed.
 
-    The window is :func:`response_support`'s; where the field's own extent
-    (|sigma_zz| above ``EXTENT_FRACTION`` of its peak) is far narrower (near
-    p = 1 the support is set by a faint slow tail) the window shrinks to
-    it, and says so.  Where the window's uniform grid is coarse for a peak
-    (deep: two narrow peaks at x = -c_+- z, Eq. kab) a fine uniform grid
-    across each peak is added: the solver evaluates uniform grids fast, so
-    the curve is a union of uniform pieces.  Returns ``(x, response, note)``.
+    The window is the field's own extent (:meth:`ResponseSolver.extent`:
+    every x where |sigma_zz| >= ``WINDOW_FRACTION`` of its peak) with a
+    margin; near p = 1 (the solver's graded rule) an uncached extent is
+    found from the samples drawn instead (:func:`_window_from_data`).
+    Where the window's uniform grid is coarse for a peak (deep: two narrow
+    peaks at x = -c_+- z, Eq. kab) a fine uniform grid across each peak is
+    added: the solver evaluates uniform grids fast, so the curve is a union
+    of uniform pieces.  Returns ``(x, response, note)``.
     """
-    xh = scene.x_half(z)
-    pieces = [np.linspace(-xh, xh, N_X)]
-    r = ev(pieces[0], z)
-    szz = np.abs(np.asarray(r.sigma_zz).reshape(-1))
-    note = ""
-    big = np.nonzero(szz >= EXTENT_FRACTION * szz.max())[0] \
-        if szz.max() > 0 else np.zeros(0, int)
-    if big.size:
-        ext = max(abs(pieces[0][big[0]]), abs(pieces[0][big[-1]]))
-        ext = max(1.5 * ext, 4.0 * abs(float(scene.state.width)), 2.0)
-        if ext < 0.25 * xh:
-            pieces = [np.linspace(-ext, ext, N_X)]
-            note = (f"|x| ≤ {_fmt(ext, 3)}: beyond it σzz stays below "
-                    f"{EXTENT_FRACTION:g} of its peak (a slow tail reaches "
-                    f"|x| ≈ {_fmt(xh, 3)})")
-            r = None
-    step = pieces[0][1] - pieces[0][0]
+    if not ev.graded or ev.has_extent(z):
+        e = ev.extent(z)
+        lo, hi = _margin(*_extent_window(e))
+        x0 = np.linspace(lo, hi, N_X)
+        r = ev(x0, z)
+        note = _window_text(e.lo, e.hi, e)
+    else:
+        x0, r, (elo, ehi) = _window_from_data(ev, z, *scene.window_guess(z))
+        ev.remember_window(z, elo, ehi)
+        note = _window_text(elo, ehi, tail_range=ev.tail_range())
+    pieces = [x0]
+    step = x0[1] - x0[0]
     try:
         (c_plus, c_minus), (D_plus, D_minus) = _lowq_cd(scene.low_q())
     except ValueError:
@@ -728,12 +792,12 @@ def _sampled_response(scene, ev, z):
         centres = [(-c_plus * z, math.sqrt(2 * abs(D_plus) * z) + w),
                    (c_minus * z, math.sqrt(2 * abs(D_minus) * z) + w)]
     for centre, width in centres:
-        if z > 0 and step > width / 10 and abs(centre) < xh:
+        if z > 0 and step > width / 10 and x0[0] < centre < x0[-1]:
             pieces.append(np.linspace(centre - 6 * width, centre + 6 * width,
                                       N_PEAK))
-    if len(pieces) == 1 and r is not None:
-        return pieces[0], r, note
-    parts = [ev(xp, z) for xp in pieces]
+    if len(pieces) == 1:
+        return x0, r, note
+    parts = [r] + [ev(xp, z) for xp in pieces[1:]]
     x = np.concatenate(pieces)
     order = np.argsort(x, kind="stable")
     keep = order[np.concatenate([[True], np.diff(x[order]) > 0])]
@@ -760,8 +824,9 @@ def _compute_map(scene):
     zmax = float(s.map_depth)
     if not (zmax > 0):
         raise ValueError(f"map depth must be > 0; got {zmax!r}")
-    xh = scene.x_half(zmax) / 1.25
-    x = np.linspace(-xh, xh, N_MAP_X)
+    e = scene.solver().extent(zmax)
+    lo, hi = _margin(*_extent_window(e))
+    x = np.linspace(lo, hi, N_MAP_X)
     z = np.linspace(0.0, zmax, N_MAP_Z)
     r = scene.solver()(x, z, fields="sigma_zz")     # all the map shows
     img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
@@ -770,13 +835,14 @@ def _compute_map(scene):
     hi = hi if hi > 0 else float(np.max(np.abs(img))) or 1.0
     levels = [lv * hi / HVCONTOUR_LEVELS[-1] for lv in HVCONTOUR_LEVELS]
     ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
+          "window": _window_text(e.lo, e.hi, e) + f" (at z = {_fmt(zmax, 3)})",
           "colour range": f"{_fmt(-0.125 * hi, 3)} .. {_fmt(hi, 3)}",
           "contour levels": ", ".join(_fmt(v, 3) for v in levels)}
     gen = contourpy.contour_generator(x, z, img)
     lines = [ln for lv in levels for ln in gen.lines(lv) if len(ln) > 1]
     return PartData(
-        sources={"map_image": {"image": [img], "x": [-xh], "y": [0.0],
-                               "dw": [2 * xh], "dh": [zmax]},
+        sources={"map_image": {"image": [img], "x": [lo], "y": [0.0],
+                               "dw": [hi - lo], "dh": [zmax]},
                  "map_contours": {"xs": [ln[:, 0] for ln in lines],
                                   "ys": [ln[:, 1] for ln in lines]}},
         readouts=ro,
@@ -916,7 +982,7 @@ VIEWS = {v.name: v for v in (
                _compute_response,
                {"response": _cols("x", "szz", "sxx", "sxz", "flamant",
                                   "asym")},
-               slow=_slow_profile, canvas_readouts=True),),
+               slow=_slow_response, canvas_readouts=True),),
          controls=("orientation", "phi_deg", "p", "tilt_deg", "z",
                    *(f"amp{n}" for n in range(6)), "width",
                    "response_scale"),
@@ -935,7 +1001,7 @@ VIEWS = {v.name: v for v in (
                + (float(s.map_depth),), _compute_map,
                {"map_image": _cols("image", "x", "y", "dw", "dh"),
                 "map_contours": _cols("xs", "ys")},
-               slow=_slow_response, canvas_readouts=True),
+               slow=_slow_map, canvas_readouts=True),
           Part("map_marker", "map", lambda s: (float(s.z),
                                                float(s.map_depth)),
                _compute_map_marker, {"map_marker": _cols("x", "y")})),
@@ -1048,7 +1114,9 @@ class _ResponseEvaluator:
     """dfcn's cached response solver for one fixed point and load.
 
     ``ResponseSolver`` keeps the spectral data, so a new depth (the slider)
-    costs exponentials and one transform, no eigenproblem.
+    costs exponentials and one transform, no eigenproblem.  Its extents
+    (:meth:`ResponseSolver.extent`) and the windows found from samples are
+    kept per depth.
     """
 
     def __init__(self, star, fixed_kwargs, load):
@@ -1057,15 +1125,57 @@ class _ResponseEvaluator:
         self.kw = kw
         self.star = star
         self._solver = ResponseSolver(star, self.p, load,
-                                              RESPONSE_RTOL, **kw)
+                                      RESPONSE_RTOL, **kw)
         self.force_z = float(self._solver.force_z)
         self.force_x = float(self._solver.force_x)
+        self.isotropic = bool(self._solver.isotropic)
+        #: Whether the solver uses its graded rule (near and at p = 1),
+        #: where an extent costs several evaluations.
+        self.graded = self.cost(np.zeros(1), 1.0).method == "graded"
+        self._extents = _LRU(64)
+        self._windows = _LRU(64)
 
     def __call__(self, x, z, fields="all"):
         return self._solver.evaluate(x, z, fields=fields)
 
+    def cost(self, x, z):
+        """The solver's :class:`~dfcn.response.CostHint` for ``(x, z)``."""
+        return self._solver.cost(x, z)
+
+    def extent(self, z):
+        """The solver's :class:`~dfcn.response.Extent` at depth ``z``."""
+        z = float(z)
+        e = self._extents.get(z, lambda: self._solver.extent(
+            z, WINDOW_FRACTION))
+        self._windows.put(z, (e.lo, e.hi))
+        return e
+
+    def has_extent(self, z):
+        return float(z) in self._extents._d
+
+    def remember_window(self, z, lo, hi):
+        """A window found from samples at depth ``z`` (a later guess)."""
+        self._windows.put(float(z), (float(lo), float(hi)))
+
+    def nearest_window(self, z):
+        """``(z_ref, lo, hi)`` of the known window nearest in depth, or
+        None."""
+        if not self._windows._d:
+            return None
+        zr = min(self._windows._d, key=lambda v: abs(math.log(
+            max(v, 1e-300) / max(z, 1e-300))))
+        return (zr, *self._windows._d[zr])
+
+    def tail_range(self):
+        """The range ``D / c`` of the slow tail (``inf`` at p = 1)."""
+        for e in self._extents._d.values():
+            return e.tail_range
+        if self.isotropic:
+            return math.inf
+        b = self._solver.branches
+        return float(np.max(b.D) / max(np.max(np.abs(b.c)), 1e-300))
+
     def asymptote(self, x, z):
         """Eq. responselargez with the same total forces (z > 0)."""
         return asymptotic_response(self.star, self.p, x, z,
-                                           self.force_z, self.force_x,
-                                           **self.kw)
+                                   self.force_z, self.force_x, **self.kw)

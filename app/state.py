@@ -86,7 +86,7 @@ CONTROLS = tuple(DEFAULTS)
 #: The range of every numeric control (the sliders' ends; the URL is held
 #: to them): ``{control: (low, high)}``, both included.
 RANGES = {
-    "phi_deg": (-30.0, 0.0), "p": (1.0001, 1001.0),
+    "phi_deg": (-30.0, 0.0), "p": (1.0, 1001.0),
     "tilt_deg": (-30.0, 30.0), "z": (0.01, 1000.0), "width": (0.01, 10.0),
     "map_depth": (0.5, 100.0), "q_max": (0.1, 1e4),
     "slab_depth": (0.01, 1000.0),
@@ -171,8 +171,9 @@ class Explorer(param.Parameterized):
     phi_deg = param.Number(default=DEFAULTS["phi_deg"], bounds=(-30.0, 0.0),
                            doc="Rotation phi of a rotated star (degrees; "
                                "-30 is horizontal, 0 vertical).")
-    p = param.Number(default=DEFAULTS["p"], softbounds=(1.0001, 1001.0),
-                     doc="Fixed point: P1 = p on the unsheared fixed line.")
+    p = param.Number(default=DEFAULTS["p"], softbounds=(1.0, 1001.0),
+                     doc="Fixed point: P1 = p on the unsheared fixed line "
+                         "(p = 1: the isotropic point).")
     tilt_deg = param.Number(default=DEFAULTS["tilt_deg"],
                             softbounds=(-30.0, 30.0),
                             doc="Tilt of the fixed point off the unsheared "

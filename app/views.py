@@ -86,16 +86,31 @@ def _readout_html(readouts, sep="<br>"):
 
 class _LogLink:
     """Two-way link of a log10 slider and a state value ``offset + 10**v``
-    over the control's range (:data:`app.state.RANGES`)."""
+    over the control's range (:data:`app.state.RANGES`).
+
+    With ``zero = (v0, label)`` the range starts at ``offset`` itself
+    (``p = 1``): the slider runs from ``10**v0`` and its first notch, one
+    step below, is ``offset``, shown as ``label``.
+    """
 
     def __init__(self, state, pname, label, *, offset=0.0, step=0.01,
-                 digits=4):
+                 digits=4, zero=None):
         self.state, self.pname, self.offset = state, pname, offset
         lo, hi = RANGES[pname]
-        self.lo = math.log10(lo - offset)
+        self.zero = zero
+        if zero is None:
+            self.lo = self.first = math.log10(lo - offset)
+            at_zero = ""
+        else:
+            self.first = float(zero[0])
+            self.lo = self.first - step
+            at_zero = (f"if (tick < {self.lo + 0.5 * step!r}) "
+                       f"return {zero[1]!r}; ")
         self.hi = math.log10(hi - offset)
+        self.step = step
         fmt = CustomJSTickFormatter(
-            code=f"return (Math.pow(10, tick) + {offset!r}).toPrecision({digits})")
+            code=f"{at_zero}return (Math.pow(10, tick) + {offset!r})"
+                 f".toPrecision({digits})")
         self.widget = LiveSlider(
             name=label, start=self.lo, end=self.hi, step=step, format=fmt,
             value=self._to(getattr(state, pname)),
@@ -106,18 +121,23 @@ class _LogLink:
 
     def _to(self, value):
         d = float(value) - self.offset
-        v = math.log10(d) if d > 0 and math.isfinite(d) else self.lo
-        return min(max(v, self.lo), self.hi)
+        if not (d > 0 and math.isfinite(d)):
+            return self.lo
+        return min(max(math.log10(d), self.first), self.hi)
 
     def _from_widget(self, event):
         if self._busy:
             return
         self._busy = True
         try:
-            # 12 digits: the slider's log step is far coarser, and the URL
-            # reads z=5.0, not z=5.000000000000001.
-            v = float(f"{self.offset + 10.0 ** event.new:.12g}")
             lo, hi = RANGES[self.pname]
+            if self.zero is not None and \
+                    event.new < self.first - 0.5 * self.step:
+                v = lo
+            else:
+                # 12 digits: the slider's log step is far coarser, and the
+                # URL reads z=5.0, not z=5.000000000000001.
+                v = float(f"{self.offset + 10.0 ** event.new:.12g}")
             setattr(self.state, self.pname, min(max(v, lo), hi))
         finally:
             self._busy = False
@@ -286,8 +306,9 @@ def build(state=None, *, refresh=True):
     phi_w = LiveSlider.from_param(state.param.phi_deg, name="rotation φ "
                                   "(degrees; −30 horizontal, 0 vertical)",
                                   step=0.5, sizing_mode="stretch_width")
-    p_link = _LogLink(state, "p", "fixed point p = P1 (log scale of p − 1)",
-                      offset=1.0, digits=5)
+    p_link = _LogLink(state, "p", "fixed point p = P1 (log scale of p − 1; "
+                      "left end: p = 1, the isotropic point)",
+                      offset=1.0, digits=5, zero=(-4.0, "1 (isotropic)"))
     tilt_w = LiveSlider.from_param(state.param.tilt_deg,
                                    name="tilt of the fixed point (degrees, "
                                    "general fixed set)",

@@ -163,9 +163,9 @@ def test_default_scene_has_a_bare_url():
      ["tilt_deg=true refused: tilt_deg is a number from -30 to 30",
       "phi_deg=false refused: phi_deg is a number from -30 to 0"]),
     ("?view=map&p=1e8", {"view": "map"},
-     ["p=1e8 refused: p is a number from 1.0001 to 1001"]),
+     ["p=1e8 refused: p is a number from 1 to 1001"]),
     ("?p=1e308&z=1e-320&width=1e-300", {},
-     ["p=1e308 refused: p is a number from 1.0001 to 1001",
+     ["p=1e308 refused: p is a number from 1 to 1001",
       "z=1e-320 refused: z is a number from 0.01 to 1000",
       "width=1e-300 refused: width is a number from 0.01 to 10"]),
     ("?view=spectrum&q_max=-5&q_scale=log",
@@ -193,7 +193,7 @@ def test_huge_digit_strings_never_reach_int():
     values, problems = url.decode(f"?p={digits}&z=2&{digits}=1")
     assert values == {"z": 2.0}
     assert problems == [f"p={digits[:24]}… refused: p is a number from "
-                        "1.0001 to 1001",
+                        "1 to 1001",
                         f"'{digits[:24]}…' is not a setting: ignored"]
     values, problems = url.decode("?p=" + "1" * 5000 + "&z=2" * 3000)
     assert values == {} and "too long" in problems[0]
