@@ -658,21 +658,17 @@ def _compute_response(scene):
           "error estimate": _fmt(float(np.max(r.error_estimate)), 3)
           + " (largest over the points drawn)",
           "total force (Fz, Fx)": f"{_fmt(fz)}, {_fmt(fx)}"}
-    if note:
-        ro["window"] = note
+    ro.update(note)
     fl = asym = np.full_like(x, np.nan)
     if z > 0:
         fl = np.asarray(flamant(x, z, fz, force_x=fx)[0])
         if ev.isotropic:
             ro["Flamant"] = (
-                "the net force is 0 at the isotropic point (∫σzz dx = 0 "
-                "for every load: the positive core's force is balanced by "
-                "algebraic negative tails), so the elastic half-plane "
-                "under the same force draws σ = 0")
+                "σ = 0: at the isotropic point the net force is 0 "
+                "(the core's force is balanced by the algebraic tails)")
             ro["two-Gaussian asymptote"] = (
-                "— not drawn: it does not exist at the isotropic point "
-                "p = 1 (no slow pair κ ≈ −D q² ± i c q; the slow roots are "
-                "κ = −|q|, the elastic-like decay the Flamant curve shows)")
+                "not drawn: it does not exist at the isotropic point "
+                "(no slow pair κ ≈ −D q² ± i c q: κ = −|q|)")
         else:
             try:
                 asym = np.asarray(ev.asymptote(x, z).sigma_zz).reshape(-1)
@@ -711,19 +707,21 @@ def _margin(lo, hi):
 
 
 def _window_text(lo, hi, e=None, tail_range=None):
-    """The window and the slow tail outside it, for the readout."""
-    text = (f"{_fmt(lo, 3)} ≤ x ≤ {_fmt(hi, 3)} holds every x where |σzz| ≥ "
-            f"{WINDOW_FRACTION:g} of its peak")
-    rng = e.tail_range if e is not None else tail_range
+    """Readouts of the window and of the slow tail outside it."""
+    ro = {"window": (f"{_fmt(lo, 3)} ≤ x ≤ {_fmt(hi, 3)}: every x where "
+                     f"|σzz| ≥ {100 * WINDOW_FRACTION:g}% of its peak")}
+    tail = []
     if e is not None:
-        text += (f"; outside it, the slow tail: at most {_fmt(e.tail, 2)} of "
-                 f"the peak (at x = {_fmt(e.tail_x, 3)}; sampled to "
-                 f"{_fmt(e.tail_reach, 3)} beyond the window)")
+        tail.append(f"outside, at most {_fmt(100 * e.tail, 2)}% of the peak "
+                    f"(at x = {_fmt(e.tail_x, 3)}; sampled to "
+                    f"{_fmt(e.tail_reach, 3)} beyond)")
+    rng = e.tail_range if e is not None else tail_range
     if rng is not None:
-        text += ("; the tails are algebraic at the isotropic point"
-                 if math.isinf(rng) else
-                 f"; the slow tail's range D/c = {_fmt(rng, 3)}")
-    return text
+        tail.append("algebraic at the isotropic point" if math.isinf(rng)
+                    else f"range D/c = {_fmt(rng, 3)}")
+    if tail:
+        ro["slow tail"] = "; ".join(tail)
+    return ro
 
 
 def _window_from_data(ev, z, lo, hi):
@@ -825,8 +823,8 @@ def _compute_map(scene):
     if not (zmax > 0):
         raise ValueError(f"map depth must be > 0; got {zmax!r}")
     e = scene.solver().extent(zmax)
-    lo, hi = _margin(*_extent_window(e))
-    x = np.linspace(lo, hi, N_MAP_X)
+    x_lo, x_hi = _margin(*_extent_window(e))
+    x = np.linspace(x_lo, x_hi, N_MAP_X)
     z = np.linspace(0.0, zmax, N_MAP_Z)
     r = scene.solver()(x, z, fields="sigma_zz")     # all the map shows
     img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
@@ -835,14 +833,14 @@ def _compute_map(scene):
     hi = hi if hi > 0 else float(np.max(np.abs(img))) or 1.0
     levels = [lv * hi / HVCONTOUR_LEVELS[-1] for lv in HVCONTOUR_LEVELS]
     ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
-          "window": _window_text(e.lo, e.hi, e) + f" (at z = {_fmt(zmax, 3)})",
+          **_window_text(e.lo, e.hi, e),
           "colour range": f"{_fmt(-0.125 * hi, 3)} .. {_fmt(hi, 3)}",
           "contour levels": ", ".join(_fmt(v, 3) for v in levels)}
     gen = contourpy.contour_generator(x, z, img)
     lines = [ln for lv in levels for ln in gen.lines(lv) if len(ln) > 1]
     return PartData(
-        sources={"map_image": {"image": [img], "x": [lo], "y": [0.0],
-                               "dw": [hi - lo], "dh": [zmax]},
+        sources={"map_image": {"image": [img], "x": [x_lo], "y": [0.0],
+                               "dw": [x_hi - x_lo], "dh": [zmax]},
                  "map_contours": {"xs": [ln[:, 0] for ln in lines],
                                   "ys": [ln[:, 1] for ln in lines]}},
         readouts=ro,

@@ -75,9 +75,9 @@ def test_isotropic_point_shows_flamant_and_says_why_no_two_gaussian():
     # same force is drawn, and is 0; the readout says why.
     assert data.readouts["total force (Fz, Fx)"] == "0, 0"
     assert np.max(np.abs(fl)) < 1e-12 * np.max(np.abs(szz))    # rounding
-    assert "net force is 0 at the isotropic point" in data.readouts["Flamant"]
+    assert "the net force is 0" in data.readouts["Flamant"]
     assert np.all(np.isnan(cols["asym"])) and not data.meta["asymptote"]
-    assert "does not exist at the isotropic point p = 1" in \
+    assert "does not exist at the isotropic point" in \
         data.readouts["two-Gaussian asymptote"]
     assert szz.max() > 0 and szz.min() < 0          # core and negative tails
     # Near p = 1 the net force is small but not 0: Flamant integrates to
@@ -102,11 +102,11 @@ def test_response_window_is_the_fields_own_extent(p, z):
     frac, edge = _half_max_fraction(cols["x"], cols["szz"])
     assert frac >= PEAK_FRACTION, (p, z, frac)
     assert edge <= EDGE_FRACTION, (p, z, edge)
-    window = data.readouts["window"]
-    assert "of its peak" in window
-    assert ("algebraic at the isotropic point" in window) == (p == 1.0)
+    assert "of its peak" in data.readouts["window"]
+    tail = data.readouts["slow tail"]
+    assert ("algebraic at the isotropic point" in tail) == (p == 1.0)
     if p != 1.0:
-        assert re.search(r"slow tail's range D/c = [0-9.e+]+", window)
+        assert re.search(r"range D/c = [0-9.e+]+", tail)
 
 
 @pytest.mark.parametrize("p", [1.0, 1.0001, 1.001])
@@ -120,7 +120,11 @@ def test_map_window_is_the_fields_own_extent(p):
     # is narrower, as it is).
     frac, edge = _half_max_fraction(x, img[-1])
     assert frac >= PEAK_FRACTION and edge <= EDGE_FRACTION, (p, frac, edge)
-    assert "slow tail: at most" in data.readouts["window"]
+    assert re.match(r"outside, at most [0-9.]+% of the peak",
+                    data.readouts["slow tail"])
+    # The image is placed on the window it was computed on.
+    geo = data.sources["map_image"]
+    assert geo["x"][0] == x[0] and geo["dw"][0] == pytest.approx(x[-1] - x[0])
 
 
 def test_a_depth_change_near_p_1_reuses_the_solver_and_the_window():
@@ -241,6 +245,7 @@ def test_near_isotropic_windows_in_the_page(server, browser, p, tmp_path):
         img = pg.evaluate("() => Array.from(dfcn.source('map_image')"
                           ".data.image[0])")
         row = np.asarray(img, float)[-N_MAP_X:]      # the deepest row
+        assert geo[0] < 0 < geo[0] + geo[1]             # the load's x = 0
         xs = geo[0] + geo[1] * np.linspace(0.0, 1.0, row.size)
         frac, edge = _half_max_fraction(xs, row)
         assert frac >= PEAK_FRACTION and edge <= EDGE_FRACTION
