@@ -115,6 +115,9 @@ class Part:
     canvas_readouts : bool
         Readouts drawn on the plot's canvas (views driven by live sliders:
         an HTML pane costs the browser a style recalculation per change).
+    preview : callable or None
+        ``preview(scene) -> PartData``: a cheap, coarser answer drawn at
+        once while a slow part computes.
     """
 
     name: str
@@ -124,6 +127,7 @@ class Part:
     sources: Mapping[str, tuple] = field(default_factory=dict)
     slow: Callable | None = None
     canvas_readouts: bool = False
+    preview: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -359,6 +363,12 @@ class Scene:
                 slow = PARTS[name].slow
                 why = slow(self) if slow and self._jobs is not None else ""
                 if why:
+                    preview = PARTS[name].preview
+                    if preview is not None:
+                        data = self.compute(name, preview)
+                        if data.message is None:
+                            self.current[name] = data
+                            self._render(name, data)
                     self._submit(name, key, why)
                     continue
                 if self._jobs is not None:
@@ -427,11 +437,12 @@ class Scene:
             self._render(name, data)
             self._render_sync()
 
-    def compute(self, name):
-        """Compute part ``name`` (counted in :attr:`calls`), never raising."""
+    def compute(self, name, fn=None):
+        """Compute part ``name`` (counted in :attr:`calls`), never raising
+        (``fn``: another compute function of it, e.g. its preview)."""
         self.calls[name] += 1
         try:
-            return PARTS[name].compute(self)
+            return (fn or PARTS[name].compute)(self)
         except ValueError as exc:
             return PartData(message=f"Outside the model: {_plain(exc)}")
         except MemoryError:
@@ -509,9 +520,17 @@ class Scene:
         """``(lo, hi)``: a first x window for the response at depth ``z``
         (before its extent is known): the window known at this depth (an
         extent, or one found from samples), else the nearest known one
-        scaled to ``z``, else a window of a few depths and load widths."""
+        scaled to ``z`` (of this solver, else of the last one used), else a
+        window of a few depths and load widths."""
         ev = self.solver()
         known = ev.nearest_window(z)
+        # A new fixed point or load: the window of the last one (a drag
+        # changes them a little), corrected from the samples.
+        for other in reversed(list(self._solvers._d.values())):
+            if known is not None:
+                break
+            if other is not ev:
+                known = other.nearest_window(z)
         w = abs(float(self.state.width))
         if known is not None:
             zr, lo, hi = known
@@ -724,15 +743,15 @@ def _window_text(lo, hi, e=None, tail_range=None):
     return ro
 
 
-def _window_from_data(ev, z, lo, hi):
-    """Sample the response at depth ``z`` on ``N_X`` points, choosing the
+def _window_from_data(ev, z, lo, hi, n=N_X):
+    """Sample the response at depth ``z`` on ``n`` points, choosing the
     window from the samples: widened while |sigma_zz| at an edge is above
     ``WINDOW_FRACTION`` of the peak, narrowed (once) to the samples'
     extent when far wider.  Near p = 1, where the solver's full extent
     (with its tail probe far out) costs several evaluations, this keeps a
     depth change to one or two.  Returns ``(x, response, (lo, hi))``."""
     for attempt in range(8):
-        x = np.linspace(lo, hi, N_X)
+        x = np.linspace(lo, hi, n)
         r = ev(x, z)
         a = np.abs(np.asarray(r.sigma_zz).reshape(-1))
         peak = float(a.max())
@@ -751,7 +770,7 @@ def _window_from_data(ev, z, lo, hi):
             lo, hi = nlo, nhi
             # the edges of the narrowed window were measured below the
             # fraction: one more evaluation draws it
-            x = np.linspace(lo, hi, N_X)
+            x = np.linspace(lo, hi, n)
             return x, ev(x, z), (elo, ehi)
         return x, r, (elo, ehi)
     return x, r, (lo, hi)  # pragma: no cover - the loop returns
@@ -817,15 +836,44 @@ class _Sampled:
     error_estimate: float
 
 
-def _compute_map(scene):
-    s = scene.state
-    zmax = float(s.map_depth)
+def _map_depth(scene):
+    zmax = float(scene.state.map_depth)
     if not (zmax > 0):
         raise ValueError(f"map depth must be > 0; got {zmax!r}")
+    return zmax
+
+
+def _compute_map(scene):
+    zmax = _map_depth(scene)
     e = scene.solver().extent(zmax)
-    x_lo, x_hi = _margin(*_extent_window(e))
-    x = np.linspace(x_lo, x_hi, N_MAP_X)
-    z = np.linspace(0.0, zmax, N_MAP_Z)
+    return _map_on(scene, zmax, _margin(*_extent_window(e)), N_MAP_X,
+                   N_MAP_Z, _window_text(e.lo, e.hi, e))
+
+
+#: Grid of the map's preview (drawn at once while the full map computes).
+N_PREVIEW_X = 121
+N_PREVIEW_Z = 25
+
+
+def _preview_map(scene):
+    """A coarse map, its window found from samples at the largest depth."""
+    zmax = _map_depth(scene)
+    ev = scene.solver()
+    _, _, (elo, ehi) = _window_from_data(ev, zmax, *scene.window_guess(zmax),
+                                         n=N_MAP_X)
+    ev.remember_window(zmax, elo, ehi)
+    ro = _window_text(elo, ehi, tail_range=ev.tail_range())
+    ro["preview"] = (f"{N_PREVIEW_X} × {N_PREVIEW_Z} points; the full map "
+                     "follows")
+    return _map_on(scene, zmax, _margin(elo, ehi), N_PREVIEW_X,
+                   N_PREVIEW_Z, ro)
+
+
+def _map_on(scene, zmax, window, nx, nz, window_ro):
+    """The map on ``nx`` x ``nz`` points of ``window`` x [0, zmax]."""
+    x_lo, x_hi = window
+    x = np.linspace(x_lo, x_hi, nx)
+    z = np.linspace(0.0, zmax, nz)
     r = scene.solver()(x, z, fields="sigma_zz")     # all the map shows
     img = np.asarray(r.sigma_zz).reshape(len(z), len(x))
     deep = img[z >= 0.1 * zmax]
@@ -833,7 +881,7 @@ def _compute_map(scene):
     hi = hi if hi > 0 else float(np.max(np.abs(img))) or 1.0
     levels = [lv * hi / HVCONTOUR_LEVELS[-1] for lv in HVCONTOUR_LEVELS]
     ro = {"error estimate": _fmt(float(np.max(r.error_estimate)), 3),
-          **_window_text(e.lo, e.hi, e),
+          **window_ro,
           "colour range": f"{_fmt(-0.125 * hi, 3)} .. {_fmt(hi, 3)}",
           "contour levels": ", ".join(_fmt(v, 3) for v in levels)}
     gen = contourpy.contour_generator(x, z, img)
@@ -999,7 +1047,7 @@ VIEWS = {v.name: v for v in (
                + (float(s.map_depth),), _compute_map,
                {"map_image": _cols("image", "x", "y", "dw", "dh"),
                 "map_contours": _cols("xs", "ys")},
-               slow=_slow_map, canvas_readouts=True),
+               slow=_slow_map, canvas_readouts=True, preview=_preview_map),
           Part("map_marker", "map", lambda s: (float(s.z),
                                                float(s.map_depth)),
                _compute_map_marker, {"map_marker": _cols("x", "y")})),

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from app import url
-from app.scene import N_MAP_X, Scene
+from app.scene import N_MAP_X, PARTS, Scene
 from app.state import Explorer
 
 #: The peak's width at half maximum, as a fraction of the window, at least.
@@ -125,6 +125,25 @@ def test_map_window_is_the_fields_own_extent(p):
     # The image is placed on the window it was computed on.
     geo = data.sources["map_image"]
     assert geo["x"][0] == x[0] and geo["dw"][0] == pytest.approx(x[-1] - x[0])
+
+
+@pytest.mark.parametrize("p", [1.0, 1.001])
+def test_map_preview_near_p_1_has_the_same_window(p):
+    sc = _scene(view="map", p=p, map_depth=6.0)
+    full = sc.current["map"]
+    pre = sc.compute("map", PARTS["map"].preview)
+    assert pre.message is None and "the full map follows" in \
+        pre.readouts["preview"]
+    x_full, x_pre = full.meta["x"], pre.meta["x"]
+    assert x_pre[0] == pytest.approx(x_full[0], rel=0.1)
+    assert x_pre[-1] == pytest.approx(x_full[-1], rel=0.1)
+    img = pre.sources["map_image"]["image"][0]
+    frac, edge = _half_max_fraction(x_pre, img[-1])
+    assert frac >= PEAK_FRACTION and edge <= EDGE_FRACTION
+    # The coarse map samples the same field.
+    deep = full.sources["map_image"]["image"][0][-1]
+    assert np.interp(0.0, x_pre, img[-1]) == pytest.approx(
+        np.interp(0.0, x_full, deep), rel=1e-3)
 
 
 def test_a_depth_change_near_p_1_reuses_the_solver_and_the_window():

@@ -238,20 +238,22 @@ def test_slow_part_result_arrives_through_the_loop_and_cancel_clears():
     assert set(PARTS["slab"].sources) == {"slab"}
 
 
-def test_slow_response_comes_back_with_its_solver_for_the_next_depth():
-    """Near p = 1 (D > 8) the first response runs in a job; its solver
-    comes back with the result, so the next depth is computed in line from
-    the solver's spectral data."""
+def test_response_near_p_1_is_in_line_and_the_map_comes_back_with_its_solver():
+    """Near p = 1 the response is computed in line (the solver's cost hint
+    says it is cheap); the map's window (the solver's extent at the
+    largest depth, with its far tail probe) runs in a job, a coarse
+    preview is drawn at once, and the solver comes back with the extent."""
     loop = Loop()
     state = Explorer(view="response", p=1.05)
     sc = Scene(state, jobs=work.Jobs(), defer=loop)
     sc.refresh()
-    assert sc.busy("response") and sc.calls["response"] == 0
-    assert loop.pump(lambda: "response" in sc.current)
-    first = sc.current["response"]
-    assert first.message is None and sc.has_solver()
-    state.z = 2.0
     assert not sc.busy("response") and sc.calls["response"] == 1
     assert sc.current["response"].message is None
-    state.p = 1.04                                   # a new solver: a job
-    assert sc.busy("response")
+    state.view = "map"
+    assert sc.busy("map")
+    assert "the full map follows" in sc.current["map"].readouts["preview"]
+    assert loop.pump(lambda: "preview" not in sc.current["map"].readouts)
+    assert sc.current["map"].message is None and not sc.busy("map")
+    assert sc.solver().has_extent(state.map_depth)
+    state.z = 2.0                                  # the marker only
+    assert not sc.busy("map")
