@@ -725,8 +725,9 @@ def _margin(lo, hi):
     return lo - m, hi + m
 
 
-def _window_text(lo, hi, e=None, tail_range=None):
-    """Readouts of the window and of the slow tail outside it."""
+def _window_text(lo, hi, e=None, tail_range=None, x=None, szz=None):
+    """Readouts of the window and of the slow tail outside it (from the
+    extent ``e``, else from the samples ``x, szz`` drawn)."""
     ro = {"window": (f"{_fmt(lo, 3)} ≤ x ≤ {_fmt(hi, 3)}: every x where "
                      f"|σzz| ≥ {100 * WINDOW_FRACTION:g}% of its peak")}
     tail = []
@@ -734,6 +735,12 @@ def _window_text(lo, hi, e=None, tail_range=None):
         tail.append(f"outside, at most {_fmt(100 * e.tail, 2)}% of the peak "
                     f"(at x = {_fmt(e.tail_x, 3)}; sampled to "
                     f"{_fmt(e.tail_reach, 3)} beyond)")
+    elif x is not None:
+        a = np.abs(np.asarray(szz).reshape(-1))
+        out = (x < lo) | (x > hi)
+        if out.any() and a.max() > 0:
+            tail.append(f"outside, at most {_fmt(100 * a[out].max() / a.max(), 2)}"
+                        f"% of the peak in the margin drawn")
     rng = e.tail_range if e is not None else tail_range
     if rng is not None:
         tail.append("algebraic at the isotropic point" if math.isinf(rng)
@@ -797,7 +804,8 @@ def _sampled_response(scene, ev, z):
     else:
         x0, r, (elo, ehi) = _window_from_data(ev, z, *scene.window_guess(z))
         ev.remember_window(z, elo, ehi)
-        note = _window_text(elo, ehi, tail_range=ev.tail_range())
+        note = _window_text(elo, ehi, tail_range=ev.tail_range(), x=x0,
+                            szz=r.sigma_zz)
     pieces = [x0]
     step = x0[1] - x0[0]
     try:

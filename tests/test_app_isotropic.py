@@ -104,6 +104,7 @@ def test_response_window_is_the_fields_own_extent(p, z):
     assert edge <= EDGE_FRACTION, (p, z, edge)
     assert "of its peak" in data.readouts["window"]
     tail = data.readouts["slow tail"]
+    assert re.match(r"outside, at most [0-9.]+% of the peak", tail)
     assert ("algebraic at the isotropic point" in tail) == (p == 1.0)
     if p != 1.0:
         assert re.search(r"range D/c = [0-9.e+]+", tail)
