@@ -228,6 +228,19 @@ def _slow_slab(scene):
     return ""
 
 
+def _never_raising(rule):
+    """A slow rule that answers "" where the input is bad: the part's
+    compute then says why on the page."""
+    def safe(scene):
+        try:
+            return rule(scene)
+        except Exception:  # noqa: BLE001 - reported by the compute
+            return ""
+    safe.__doc__, safe.__name__ = rule.__doc__, rule.__name__
+    return safe
+
+
+@_never_raising
 def _slow_response(scene):
     """The response at one depth: the solver's cost hint for the points
     drawn (a new depth costs one evaluation from the cached spectral
@@ -239,6 +252,7 @@ def _slow_response(scene):
     return hint.reason if hint.slow else ""
 
 
+@_never_raising
 def _slow_map(scene):
     """The map: slow when its window (the extent at the largest depth) is
     not known and costly to find, or when the solver says the grid is."""

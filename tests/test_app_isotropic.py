@@ -157,6 +157,16 @@ def test_a_depth_change_near_p_1_reuses_the_solver_and_the_window():
     assert ev.nearest_window(1.0)[0] == 1.0
 
 
+def test_bad_input_with_jobs_is_a_message_not_a_traceback():
+    from app import work
+    state = Explorer(view="response", amp0=0.0, amp1=0.0)
+    sc = Scene(state, jobs=work.Jobs(), defer=lambda fn: fn())
+    sc.refresh()
+    assert "nonzero" in sc.current["response"].message
+    state.view = "map"
+    assert "nonzero" in sc.current["map"].message
+
+
 # -- the page -------------------------------------------------------------------
 
 sync_api = pytest.importorskip("playwright.sync_api")
@@ -272,3 +282,4 @@ def test_near_isotropic_windows_in_the_page(server, browser, p, tmp_path):
         assert errors == []
     finally:
         pg.close()
+
