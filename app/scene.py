@@ -753,8 +753,9 @@ def _window_text(lo, hi, e=None, tail_range=None, x=None, szz=None):
         a = np.abs(np.asarray(szz).reshape(-1))
         out = (x < lo) | (x > hi)
         if out.any() and a.max() > 0:
-            tail.append(f"outside, at most {_fmt(100 * a[out].max() / a.max(), 2)}"
-                        f"% of the peak in the margin drawn")
+            rel = 100 * a[out].max() / a.max()
+            tail.append(f"outside, at most {_fmt(rel, 2)}% of the peak in "
+                        "the margin drawn")
     rng = e.tail_range if e is not None else tail_range
     if rng is not None:
         tail.append("algebraic at the isotropic point" if math.isinf(rng)

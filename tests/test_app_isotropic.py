@@ -68,7 +68,7 @@ def test_isotropic_point_shows_flamant_and_says_why_no_two_gaussian():
     data = sc.current["response"]
     assert data.message is None
     cols = data.sources["response"]
-    x, fl, szz = cols["x"], cols["flamant"], cols["szz"]
+    fl, szz = cols["flamant"], cols["szz"]
     # At p = 1 the response carries no net force (force balance: the
     # integral of sigma_zz over all x is 0, the core's positive force
     # balanced by the algebraic tails), so Flamant's half-plane under the
