@@ -325,7 +325,7 @@ def _face(star, name, value, face):
     entering = star.entering(face)
     if type(value) is float and 0.0 <= value <= _MAX_DENSITY:
         return dict.fromkeys(entering, value)       # fast path (NaN fails)
-    allowed = "finite, >= 0 and <= 1e100"
+    allowed = ">= 0 and <= 1e100"
     if isinstance(value, Mapping):
         out = {}
         for key, v in value.items():

@@ -390,25 +390,48 @@ def test_response_narrow_load_error_estimate(rtol):
 # ---------------------------------------------------------------------------
 # Outside the model: a clear ValueError naming the input
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("call,name", [
-    (lambda: slab("horizontal", 1.0, 1.0, 0.0), "depth"),
-    (lambda: slab("horizontal", 1.0, 1.0, math.inf), "depth"),
-    (lambda: slab("horizontal", -1.0, 1.0, 1.0), "top"),
-    (lambda: slab("horizontal", 1.0, math.nan, 1.0), "bottom"),
-    (lambda: slab("horizontal", {3: 1.0}, 1.0, 1.0), "top"),
-    (lambda: slab("horizontal", 1.0, 1.0, 1.0, [0.5, 2.0]), "z"),
-    (lambda: slab("diagonal", 1.0, 1.0, 1.0), "orientation"),
-    (lambda: spectrum("horizontal", 3.0, [1.0, math.nan]), "q"),
-    (lambda: spectrum("horizontal", 0.0, [1.0]), "p"),
-    (lambda: spectrum("horizontal", -2.0, [1.0]), "p"),
-    (lambda: response("horizontal", 0.5, GaussianLoad.hhresponse(), [0.0], 1.0), "p"),
-    (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [0.0], -1.0), "z"),
-    (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [math.nan], 1.0), "x"),
+@pytest.mark.parametrize("call,message", [
+    (lambda: slab("horizontal", 1.0, 1.0, 0.0),
+     "depth must be in (0, 1e15]; got 0.0"),
+    (lambda: slab("horizontal", 1.0, 1.0, math.inf),
+     "depth must be finite in (0, 1e15]; got inf"),
+    (lambda: slab("horizontal", -1.0, 1.0, 1.0),
+     "top must be >= 0 and <= 1e100 (or a mapping {direction: density}); "
+     "got -1.0"),
+    (lambda: slab("horizontal", 1.0, math.nan, 1.0),
+     "bottom must be finite >= 0 and <= 1e100 (or a mapping {direction: "
+     "density}); got nan"),
+    (lambda: slab("horizontal", {3: 1.0}, 1.0, 1.0),
+     "top: direction 3 does not enter the slab at the top of the horizontal "
+     "star (entering directions: (0, 1))"),
+    (lambda: slab("horizontal", 1.0, 1.0, 1.0, [0.5, 2.0]),
+     "z must lie in [0, depth] = [0, 1]; got values in [0.5, 2]"),
+    (lambda: slab("diagonal", 1.0, 1.0, 1.0),
+     "orientation must be 'horizontal', 'vertical' or a finite angle phi in "
+     "radians; got 'diagonal'"),
+    (lambda: spectrum("horizontal", 3.0, [1.0, math.nan]),
+     "q must hold finite values only (finite real wavenumbers, |q| <= 1e100)"),
+    (lambda: spectrum("horizontal", 0.0, [1.0]),
+     "p must be > 0 (P1 on the unsheared fixed line); got 0.0"),
+    (lambda: spectrum("horizontal", -2.0, [1.0]),
+     "p must be > 0 (P1 on the unsheared fixed line); got -2.0"),
+    (lambda: response("horizontal", 0.5, GaussianLoad.hhresponse(), [0.0], 1.0),
+     "p must be >= 1; got p = 0.5: for p < 1 the upward chains dominate and "
+     "the slow branches grow with depth, so no decaying response exists"),
+    (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [0.0], -1.0),
+     "z must be >= 0 (depth below the loaded surface); got minimum -1.0"),
+    (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [math.nan], 1.0),
+     "x must hold finite values only (any finite value)"),
     (lambda: response("horizontal", 3.0, GaussianLoad.hhresponse(), [0.0], 1.0,
-                      rtol=1e-14), "rtol"),
-    (lambda: response("horizontal", 3.0, GaussianLoad({2: 1.0}, 1.0), [0.0], 1.0), "2"),
-    (lambda: GaussianLoad({0: 1.0}, 0.0), "width"),
+                      rtol=1e-14),
+     "rtol must be in [1e-12, 0.1]; got 1e-14"),
+    (lambda: response("horizontal", 3.0, GaussianLoad({2: 1.0}, 1.0), [0.0], 1.0),
+     "load direction 2 does not enter at the top of Star('horizontal'): the "
+     "top-entering directions are (0, 1)"),
+    (lambda: GaussianLoad({0: 1.0}, 0.0), "width must be > 0; got 0.0"),
 ])
-def test_outside_the_model_raises(call, name):
-    with pytest.raises(ValueError, match=name):
+def test_outside_the_model_raises(call, message):
+    """The whole message: the parameter, the allowed range, the value."""
+    with pytest.raises(ValueError) as info:
         call()
+    assert str(info.value) == message
