@@ -1,121 +1,17 @@
 """The 3D icosahedral star: tetrahedral splitting and fusion (Sec. 5.3).
 
-The star
---------
-The 20 unit vectors to the faces of an icosahedron are the normalised
-vertices of a dodecahedron, ``(+-1, +-1, +-1)/sqrt3`` and the cyclic
-permutations of ``(0, +-1/phi, +-phi)/sqrt3`` (``phi`` the golden ratio).
-They are rotated so that ``(1, 1, 1)/sqrt3`` points along the downward
-vertical ``+z`` (and one ``s_z = sqrt5/3`` vector lies in the ``x-z`` plane
-with ``x > 0``).  The vertical components are then ``(v . (1,1,1))/3``:
+The 20 directions to the faces of an icosahedron, ordered by decreasing
+``s_z`` (``s_z = 1, sqrt5/3 (3), 1/3 (6), -1/3 (6), -sqrt5/3 (3), -1``), the
+ten tetrahedra they contain, the 3D Boltzmann equation (every splitting and
+fusion event on a tetrahedron, weight 1/2; scattering neglected), its fixed
+set ``P_n = exp(f_n)`` with ``f`` odd and additive over every tetrahedron
+(six-dimensional: the paper's line ``beta = 2`` is one member), the Poisson
+ratios on the three-fold symmetric lines, and the linearised spectrum.
 
-    s_z = 1 (1 vector), sqrt5/3 (3), 1/3 (6), -1/3 (6), -sqrt5/3 (3), -1 (1),
-
-as the paper states.  Directions are ordered by decreasing ``s_z``, so
-direction 0 points straight down and 19 straight up; ``inverse[n]`` is the
-index of ``-n``.
-
-The tetrahedra
---------------
-Four of the vectors form a regular tetrahedron when their pairwise dot
-products are all ``-1/3``; the 20 vectors contain exactly ten (the compound
-of ten tetrahedra, closed under inversion), every vector lies in two, and
-every pair at angle ``arccos(-1/3)`` lies in exactly one.  The four vectors
-of a tetrahedron sum to zero.
-
-The Boltzmann equation
-----------------------
-A chain propagating along ``n`` reaches a splitting vertex with its arm
-along ``-n``.  The vertex is one of the two tetrahedra ``T`` containing
-``-n`` (probability 1/2 each) and the three children leave along
-``T \\ {-n} = {t1, t2, t3}``.  Because ``t1 + t2 + t3 = n`` (the tetrahedron
-sums to zero), force balance gives every child the parent's intensity, so a
-single intensity ``f*`` is preserved, exactly as for the 120-degree star of
-Sec. 2.3.  Fusion is the reverse event: three chains along ``t1, t2, t3``
-with ``{-m, t1, t2, t3}`` a tetrahedron fuse into one along
-``m = t1 + t2 + t3``.  Scattering is neglected (as in the paper).
-
-From Eq. master with lambda = 1 and the normalisations of Sec. 2 (``psi_s``,
-``psi_f`` normalised to 1, shared equally by the two tetrahedra; factor 3
-instead of 2 in the splitting gain because three children are produced and
-factor 3 instead of 2 in the fusion loss because the chain can be any of the
-three incoming arms; the delta-function Jacobian ``1/|det(t1,t2,t3)|``
-cancels the intersection-density factor ``|det(t1,t2,t3)|``, the analogue of
-``|sin(theta_2 - theta_3)|``, and ``Y`` is absorbed into ``P``), every
-event carries weight 1/2:
-
-    n . grad P_n = -P_n
-        + 1/2 sum_{T ∋ n} sum_{d in T, d != n} P_{-d}         (splitting gain)
-        + 1/2 sum_{T ∋ -n} prod_{t in T, t != -n} P_t          (fusion gain)
-        - 1/2 P_n sum_{T ∋ n} e2(P_a, P_b, P_c)                (fusion loss)
-
-with ``{a, b, c} = T \\ {n}`` and ``e2`` the second elementary symmetric
-polynomial.  (The splitting gain: parent ``-d`` splits on ``T ∋ d``, one of
-whose children is ``n``.)  Each event conserves momentum, so
-``sum_n n R_n(P) = 0`` identically (three components of force balance).
-
-The fixed set and conservation laws
------------------------------------
-Write ``P_n = K exp(f_n)``.  The fusion gain of ``n`` is
-``(K^3/2) sum_{T ∋ -n} exp(f_{t1} + f_{t2} + f_{t3})``; if ``f`` is odd
-(``f_{-n} = -f_n``) and sums to zero over every tetrahedron ("additive"),
-each exponent is ``f_n``, the fusion loss is ``K^2`` times the splitting
-gain ``G_n`` and ``R_n = (K^2 - 1)(P_n - G_n)``.  So every
-
-    P_n = exp(f_n),   f in W = {odd f : sum_{t in T} f_t = 0 for all T}
-
-is a uniform fixed point (``K = 1``, ``P_n P_{-n} = 1``).  ``W`` is
-six-dimensional: the linear functions ``u . n`` (as in 2D, where this is the
-whole fixed set) **plus** a three-dimensional complement (the ``T2u``
-representation of the icosahedral group), because only 4 of the 5
-inversion-pairs of tetrahedra give independent constraints on the 10 odd
-values.  Newton's method from 30 random positive starts (4 in the tests)
-converged only to members of this six-dimensional set.
-
-The same additivity makes every ``w in W`` a conserved charge of every
-splitting, fusion (and scattering) event, so ``sum_n w_n R_n(P) = 0``
-identically: besides the three components of force balance (``w = n_a``)
-there are **three more exact conservation laws** ``div sum_n w_n P_n n = 0``.
-This is the kind of "nongeneric" structure the paper attributes to the
-octahedral star; the icosahedral star has it too.  It shows in the
-linearised spectrum: six, not three, eigenvalues vanish at ``q = 0``.
-
-The paper's fixed line, checked
--------------------------------
-Three-fold symmetric members of the fixed set are
-
-    P = p^3 (s_z = 1),  p^beta (s_z = sqrt5/3),  p (s_z = 1/3),  P_{-n} = 1/P_n
-
-for *every* exponent ``beta``: six of the ten tetrahedra have vertical
-components ``(sqrt5/3, 1/3, -1/3, -sqrt5/3)``, on which any odd function of
-``s_z`` sums to zero, and the other four, ``(1, -1/3, -1/3, -1/3)`` and their
-inverses, only force the exponent 3 : 1 of the ``s_z = 1`` and ``1/3``
-chains.
-``beta = sqrt5`` (``u = (0, 0, 3 ln p)``) is the log-linear member and
-``beta = 2`` is the paper's line, which is therefore **correct**
-(in the paper's normalisation ``P_{-n} = 1/(2 P_n)``, ``K = 1/sqrt2``,
-which is fusion weight 1 per tetrahedron instead of 1/2; rescaling
-``P -> sqrt2 P`` maps it onto this module's convention and leaves all ratios
-unchanged).  The fixed line through the isotropic point is thus not unique.
-
-**Discrepancy: the Poisson ratios.**  With ``r_a^{+-} = p^a +- p^-a`` the
-line ``beta`` has (``sigma_yy = sigma_xx`` by the three-fold axis)
-
-    nu1 = sigma_xx/sigma_zz = (8 r_1^+ + 2 r_b^+) / (2 r_1^+ + 5 r_b^+ + 3 r_3^+)
-    nu2 = d sigma_xx / d sigma_zz
-        = (8 r_1^- + 2 beta r_b^-) / (2 r_1^- + 5 beta r_b^- + 9 r_3^-)
-
-(``b = beta``).  The paper's ``nu1 = (8 r_1^+ + 2 r_2^+)/(2 r_1^+ + 10 r_2^+
-+ 3 r_3^+)`` and ``nu2 = (8 r_1^- + 4 r_2^-)/(2 r_1^- + 20 r_2^- + 9 r_3^-)``
-count the ``s_z = sqrt5/3`` chains twice in ``sigma_zz`` (10 for 5, 20 for
-10).  Its ``nu1 = 2/3`` at ``p = 1`` contradicts the isotropy of that state,
-``sigma = (20/3) I`` exactly: the true ``nu1`` falls from **1** to 0.  On the
-paper's line ``nu2`` falls from **16/49** (not 16/69) to 0, on the log-linear
-line from 1/3; at ``p = 1`` it ranges over ``[8/29, 2/5]`` with the direction
-of the line in the two-dimensional symmetric fixed set.  At ``p = 2``:
-``nu1 = 0.56296`` (paper's formula 0.39652), ``nu2 = 0.24242`` (paper's
-formula 0.18136) on the paper's line; ``0.55280, 0.25867`` on the
-log-linear line.
+The derivation of the equation, the fixed set and its six conservation
+laws, and where the paper's Poisson ratios double-count the
+``s_z = sqrt5/3`` chains (``nu1`` runs from 1, not 2/3, to 0; ``nu2`` from
+16/49, not 16/69) are in ``docs/icosa.md``.
 """
 
 from __future__ import annotations
