@@ -74,20 +74,11 @@ given ``z`` (a density ``~ k z`` next to its face evaluated at
 (``phase = 2 k gamma d`` or ``k g d``), raised, at the very depths returned,
 to four times the a posteriori defect of the exact Mobius flow map of
 Eq. hp13 between neighbouring depths (P1 forwards, P3 backwards), which is a
-lower bound of the true error independent of how ``P`` was evaluated; it is
-0 for correct profiles, and reported 0.45 for the old ``d - (d - z)``
-evaluation whose true error was 0.82.  It costs as much as the profile, so
+lower bound of the true error independent of how ``P`` was evaluated (it
+is 0 for correct profiles).  It costs as much as the profile, so
 it is computed on first access (as are the stresses); ``physical`` needs it
 only when some density is negative (non-negative densities are physical
 whatever the estimate), and then computes it at once.
-
-Speed: a closed-form profile at 201 depths costs ~25 small-array NumPy
-operations (~1 us each: ~20 us even as one bare sequence of NumPy calls),
-the root finding in plain floats (a statement-for-statement port of
-:func:`scipy.optimize.brentq`'s loop: the same roots, without its ~1 us per
-evaluation of call overhead; 2-11 evaluations of ~1 us), and the input
-checks: 50-65 us in all (was 95-110 us with the eager estimate and
-stresses).
 
 Limits of positive data: ``a = b = 0`` has the zero solution for
 ``d <= sqrt(3)/2`` and, beyond it, the limit of ``a, b -> 0+``, a
