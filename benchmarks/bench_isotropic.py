@@ -25,12 +25,10 @@ import sys
 import time
 
 import numpy as np
-import scipy.linalg as sla
-from scipy.integrate import quad_vec
 
 from dfcn.fixed import fixed_point
-from dfcn.response import GaussianLoad, response, slow_branches
-from dfcn.star import boltzmann_jacobian
+from dfcn.response import GaussianLoad, response
+from quad_reference import q_low, response_quadrature
 
 CASES = (3.0, 1.001, 1.0001, 1.0)
 Z = 1.0
@@ -51,34 +49,7 @@ def _clear():
 def reference(p, x, z, load):
     """sigma_zz at the points ``x`` (independent of dfcn's solvers)."""
     fp = fixed_point("horizontal", p)
-    star = fp.star
-    J = boltzmann_jacobian(fp.P)
-    C, S = np.diag(star.vz), np.diag(star.vx)
-    top = list(star.top)
-    a = load.top_amplitudes(star)
-    w = load.width
-
-    def szz(q):
-        k, V = sla.eig(J - 1j * q * S, C)
-        fin = np.isfinite(k)
-        k, V = k[fin], V[:, fin]
-        sel = np.argsort(k.real)[:len(top)]
-        g = a * w * math.sqrt(math.pi) * math.exp(-(q * w) ** 2 / 4)
-        c = np.linalg.solve(V[top][:, sel], g)
-        s = star.vz ** 2 @ (V[:, sel] @ (np.exp(k[sel] * z) * c))
-        return (np.exp(1j * q * x) * s).real / np.pi
-
-    if p == 1.0:
-        q_low = 1e-4
-    else:
-        c, D = slow_branches("horizontal", p)
-        q_low = min(1e-4, 1e-3 * float(np.abs(c).min() / D.max()))
-    t, wt = np.polynomial.legendre.leggauss(8)
-    out = sum(wi * q_low / 2 * szz(q_low / 2 * (ti + 1)) for ti, wi in zip(t, wt))
-    edges = np.geomspace(q_low, 12.0 / w, 40)
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        out = out + quad_vec(szz, lo, hi, epsabs=1e-14, epsrel=1e-12)[0]
-    return out
+    return response_quadrature(fp, load, x, z, q_low(p, fp.star))[0]
 
 
 def _time(call, reps):

@@ -9,68 +9,23 @@ to the load's cut-off, and an 8-point Gauss rule on ``[0, q_low]``.
 """
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
-from scipy.integrate import quad_vec
 
 from dfcn.fixed import fixed_point
 from dfcn.response import (GaussianLoad, ResponseSolver, asymptotic_response,
                            response, slow_branches)
-from dfcn.star import boltzmann_jacobian
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from quad_reference import q_low as _q_low  # noqa: E402
+from quad_reference import response_quadrature as _quad_reference  # noqa: E402
 
 HH = GaussianLoad.hhresponse()
 V0 = GaussianLoad.vertical_p0()
 V15 = GaussianLoad.vertical_p1p5()
-
-
-def _quad_reference(fp, load, x, z, q_low):
-    """(sigma_zz, sigma_xx, sigma_xz) at the points ``x`` (shape (3, nx)) and
-    depth ``z``, by adaptive quadrature (scipy quad_vec, 1e-13) of
-    Eq. responseform over q in [0, q_max] (module docstring)."""
-    star = fp.star
-    J = boltzmann_jacobian(fp.P)
-    C = np.diag(star.vz)
-    S = np.diag(star.vx)
-    top = list(star.top)
-    a = load.top_amplitudes(star)
-    w = load.width
-    wts = np.stack([star.vz ** 2, star.vx ** 2, star.vx * star.vz])
-    x = np.atleast_1d(np.asarray(x, dtype=float))
-
-    def stresses(q):
-        k, V = sla.eig(J - 1j * q * S, C)
-        fin = np.isfinite(k)
-        k, V = k[fin], V[:, fin]
-        sel = np.argsort(k.real)[:len(top)]
-        g = a * w * math.sqrt(math.pi) * math.exp(-(q * w) ** 2 / 4)
-        c = np.linalg.solve(V[top][:, sel], g)
-        Q = V[:, sel] @ (np.exp(k[sel] * z) * c)
-        return (np.exp(1j * q * x)[None] * (wts @ Q)[:, None]).real / np.pi
-
-    # Beyond: the load's transform times the slowest large-q decay
-    # exp(-2 z) (the large-q rate is >= 2 here) below 1e-15 of the peak.
-    q_max = max(2 * math.sqrt(max(1.0, 36.0 - 2.0 * z)) / w,
-                40.0 / max(z, 1e-3) + 4.0)
-    q_max = min(q_max, 12.0 / w)
-    # [0, q_low]: the integrand is analytic there (q_low << c / D), and a
-    # plain 8-point Gauss rule keeps the nodes off q ~ 0, where the
-    # near-degenerate slow roots make each solve noisy.
-    t, wt = np.polynomial.legendre.leggauss(8)
-    out = sum(wi * q_low / 2 * stresses(q_low / 2 * (ti + 1))
-              for ti, wi in zip(t, wt))
-    edges = np.geomspace(q_low, q_max, 40)
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        out += quad_vec(stresses, lo, hi, epsabs=1e-14, epsrel=1e-12)[0]
-    return out
-
-
-def _q_low(p, star):
-    if p == 1.0:
-        return 1e-4
-    c, D = slow_branches(star, p)
-    return min(1e-4, 1e-3 * float(np.abs(c).min() / D.max()))
 
 
 def _check(star, p, load, z, rtol=1e-6, nx=3):
