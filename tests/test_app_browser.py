@@ -7,6 +7,8 @@
   reopens the same scene;
 * input the model rejects shows a message and the session stays alive;
 * the CSV download holds the data on screen;
+* numerical slabs (vertical, rotated; deep ones) are drawn as promptly as
+  the rest of the page, and what is drawn is a solution (faces, stresses);
 * the README screenshot ``docs/screenshot.png`` (Fig. hvcontour preset);
 * the server logged no traceback.
 """
@@ -15,14 +17,16 @@ import csv
 import io
 import math
 import re
+import time
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.browser
 
 sync_api = pytest.importorskip("playwright.sync_api")
 
-from app._driver import ROOT, launch, open_app, serve  # noqa: E402
+from app._driver import ROOT, open_app, serve  # noqa: E402
 from app.scene import PARTS, VIEWS  # noqa: E402
 from app.state import FIGURE_PRESETS  # noqa: E402
 
@@ -36,14 +40,6 @@ def server():
         yield url, proc
         log = proc.log_path.read_text(errors="replace")
     assert "Traceback" not in log, log[-4000:]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as pw:
-        b = launch(pw)
-        yield b
-        b.close()
 
 
 def _sync(page):
@@ -271,3 +267,46 @@ def test_screenshot_of_the_hvcontour_preset(page):
     page.screenshot(path=str(out))
     assert out.stat().st_size > 20_000
     assert page.errors == []
+
+
+#: The explorer's default boundary data, as the URL would carry them.
+DEFAULT_BC = (3.0, 3.0, 1.0, 3.0, 3.0, 1.0)
+
+SLAB_CASES = [
+    # (query, entering directions at the top, at the bottom)
+    ("orientation=vertical&slab_depth=20", (0, 1, 5), (2, 3, 4)),
+    ("orientation=vertical&slab_depth=1000", (0, 1, 5), (2, 3, 4)),
+    ("orientation=rotated&phi_deg=-15&slab_depth=100", (0, 1, 5), (2, 3, 4)),
+]
+
+
+@pytest.mark.parametrize("query,top,bottom", SLAB_CASES,
+                         ids=[c[0] for c in SLAB_CASES])
+def test_numerical_slab_is_drawn_promptly_and_is_a_solution(server, browser,
+                                                            query, top, bottom):
+    url, _ = server
+    t0 = time.monotonic()
+    page, errors = open_app(browser, f"{url}?view=slab&{query}")
+    try:
+        page.wait_for_function("() => dfcn.source('slab').data.z.length > 0",
+                               timeout=30_000)
+        drawn = time.monotonic() - t0
+        assert not page.get_by_text(re.compile("Solving")).is_visible()
+        data = page.evaluate("() => { const d = dfcn.source('slab').data;"
+                             " const o = {}; for (const k in d) o[k] ="
+                             " Array.from(d[k]); return o; }")
+    finally:
+        page.close()
+    # Page load included; the solve itself is a fraction of a second.
+    assert drawn < 20.0, drawn
+    z = np.asarray(data["z"])
+    P = np.array([data[f"P{n}"] for n in range(6)])
+    assert z[0] == 0.0 and z[-1] > 0.0
+    for n in top:
+        assert P[n, 0] == pytest.approx(DEFAULT_BC[n], rel=1e-9), n
+    for n in bottom:
+        assert P[n, -1] == pytest.approx(DEFAULT_BC[n], rel=1e-9), n
+    szz, sxz = np.asarray(data["szz"]), np.asarray(data["sxz"])
+    assert np.ptp(szz) <= 1e-9 * np.max(np.abs(szz))
+    assert np.ptp(sxz) <= 1e-9 * np.max(np.abs(szz))
+    assert np.all(P > 0.0)

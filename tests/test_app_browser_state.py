@@ -25,7 +25,7 @@ pytestmark = pytest.mark.browser
 
 sync_api = pytest.importorskip("playwright.sync_api")
 
-from app._driver import launch, open_app, serve  # noqa: E402
+from app._driver import open_app, serve  # noqa: E402
 from app.scene import VIEWS  # noqa: E402
 from app.state import FIGURE_PRESETS  # noqa: E402
 
@@ -71,14 +71,6 @@ def server(tmp_path_factory):
         else:
             os.environ["PYTHONPATH"] = saved
     assert "Traceback" not in log and "AttributeError" not in log, log[-4000:]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as pw:
-        b = launch(pw)
-        yield b
-        b.close()
 
 
 def _app_errors(errors):

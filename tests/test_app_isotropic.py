@@ -171,7 +171,7 @@ def test_bad_input_with_jobs_is_a_message_not_a_traceback():
 
 sync_api = pytest.importorskip("playwright.sync_api")
 
-from app._driver import launch, open_app, serve  # noqa: E402
+from app._driver import open_app, serve  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -180,14 +180,6 @@ def server():
         yield address
         log = proc.log_path.read_text(errors="replace")
     assert "Traceback" not in log, log[-4000:]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as pw:
-        b = launch(pw)
-        yield b
-        b.close()
 
 
 P_SLIDER = "dfcn.find('Slider', 'fixed point p')"
